@@ -1,0 +1,21 @@
+//! # identify
+//!
+//! The physics of the thrust bench and the identification of its constants.
+//!
+//! * [`motor`]: the brushless DC motor of the paper (eqs. 16–20) in SI units, with a
+//!   step-size-independent integrator (exact zero-order hold of the electrical and
+//!   mechanical linear part).
+//! * [`propeller`]: the static propeller (eq. 21), `F = k_T ω²` and `Q = k_Q ω²`, plus the
+//!   dimensionless coefficients.
+//! * [`units`]: conversions used at the edges (r/min, gf, kgf, …). Everything inside is SI.
+//!
+//! Units inside the crate: N, N·m, V, A, Ω, H, kg·m², rad/s. The thrust constant is stored
+//! as `k_t` in N/(rad/s)²; the paper's `C_th` in N/(r/min)² is available through
+//! [`propeller::Propeller::c_th_rpm`].
+//!
+//! This crate depends on none of thrustlab's others: the virtual rig (`stand-driver`) and
+//! the altitude simulation (`control`) use these same models, so there is one definition.
+
+pub mod motor;
+pub mod propeller;
+pub mod units;

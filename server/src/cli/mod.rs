@@ -1,0 +1,7 @@
+//! One module per subcommand: its clap arguments and its `run`.
+
+pub mod identify;
+pub mod serve;
+pub mod sim;
+pub mod sweep;
+pub mod virtual_rig;

@@ -1,0 +1,3 @@
+//! # web
+//!
+//! The dashboard's askama templates and static assets.
