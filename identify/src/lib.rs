@@ -8,6 +8,10 @@
 //! * [`propeller`]: the static propeller (eq. 21), `F = k_T ω²` and `Q = k_Q ω²`, plus the
 //!   dimensionless coefficients.
 //! * [`units`]: conversions used at the edges (r/min, gf, kgf, …). Everything inside is SI.
+//! * [`dataset`]: steady-state points, step-test time series and set-up metadata.
+//! * [`fit`]: least squares with uncertainty (propeller constants, motor constants),
+//!   residual diagnostics and comparisons.
+//! * [`stats`]: Student t, F, χ² and normal distributions for intervals and tests.
 //!
 //! Units inside the crate: N, N·m, V, A, Ω, H, kg·m², rad/s. The thrust constant is stored
 //! as `k_t` in N/(rad/s)²; the paper's `C_th` in N/(r/min)² is available through
@@ -19,3 +23,11 @@
 pub mod motor;
 pub mod propeller;
 pub mod units;
+
+pub mod dataset;
+pub mod fit;
+pub mod import;
+pub mod params;
+pub mod plot;
+pub mod report;
+pub mod stats;

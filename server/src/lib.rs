@@ -1,4 +1,169 @@
 //! # thrustlab (server)
 //!
-//! The axum dashboard server: `app(state) -> Router`, jobs, storage. The command line
-//! lives in the binary (`src/main.rs`, `src/cli/`).
+//! The axum dashboard server behind `thrustlab serve`: [`app`] builds the router from an
+//! [`AppState`] (the rig service, the job manager, the data directory and the security
+//! settings). The command line lives in the binary (`src/main.rs`, `src/cli/`).
+//!
+//! * [`rig`]: the single task that owns the stand (arming, limits, cutoff, programs).
+//! * [`jobs`], [`storage`]: job states and the persisted runs.
+//! * [`sweep`], [`speed_test`], [`speed_loop`]: what runs on the rig.
+//! * [`api`], [`security`], [`error`], [`openapi`]: the HTTP side.
+
+pub mod api;
+pub mod error;
+pub mod jobs;
+pub mod openapi;
+pub mod rig;
+pub mod security;
+pub mod speed_loop;
+pub mod speed_test;
+pub mod storage;
+pub mod sweep;
+
+use std::sync::{Arc, Mutex};
+
+use serde_json::Value;
+
+pub use api::app;
+
+/// Largest request body accepted, bytes.
+pub const BODY_LIMIT_BYTES: usize = 64 * 1024;
+
+/// What the server knows about the mounted rig.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigInfo {
+    /// `virtual` or the hardware address.
+    pub label: String,
+    /// Propeller mounted.
+    pub prop: String,
+    /// Whether it is the built-in virtual rig (then `prop` cannot be changed per sweep).
+    pub is_virtual: bool,
+    /// Default ADRC input gain `K_t / (J R_a)`, (rad/s²)/V.
+    pub b0: f64,
+    /// Nominal supply, V (the controller's output limit).
+    pub supply_v: f64,
+    /// Highest speed a test may ask for, r/min.
+    pub max_rpm: f64,
+    /// Default speed-loop rate, Hz.
+    pub loop_rate_hz: f64,
+    /// Back-EMF constant K_e (V·s/rad) and armature resistance R_a (Ω), when known: the
+    /// speed loop then limits its voltage to `K_e ω + R_a I_max` (a current limit).
+    pub motor_ke_ra: Option<(f64, f64)>,
+    /// Motor current the speed loop aims to stay under, A.
+    pub loop_current_limit_a: f64,
+}
+
+impl RigInfo {
+    /// The built-in virtual rig, from its true constants.
+    pub fn from_truth(t: &stand_driver::sim::truth::TrueParams, prop: &str) -> Self {
+        let limits = rig::Limits::for_prop(prop);
+        Self {
+            label: "virtual".into(),
+            prop: prop.to_owned(),
+            is_virtual: true,
+            b0: t.k_t_nm_per_a / (t.j_kg_m2 * t.r_a_ohm),
+            supply_v: t.bus_voltage_v,
+            max_rpm: limits.max_speed_rpm * 0.9,
+            loop_rate_hz: 500.0,
+            motor_ke_ra: Some((t.k_e_v_s_per_rad, t.r_a_ohm)),
+            loop_current_limit_a: (0.6 * limits.max_current_a).min(t.esc_current_max_a),
+        }
+    }
+}
+
+/// Everything the handlers share. Cheap to clone.
+#[derive(Clone)]
+pub struct AppState {
+    /// The rig service.
+    pub rig: rig::RigHandle,
+    /// The rig's description.
+    pub info: Arc<RigInfo>,
+    /// Jobs of this process.
+    pub jobs: jobs::Jobs,
+    /// The data directory.
+    pub storage: storage::Storage,
+    /// Token and bound address.
+    pub security: Arc<security::SecurityConfig>,
+    /// Open SSE streams per session.
+    pub streams: Arc<api::stream::StreamTracker>,
+    /// Serialises rig jobs: one at a time, in order of arrival (tokio's mutex is fair).
+    pub rig_queue: Arc<tokio::sync::Mutex<()>>,
+    /// Serialises simulations (CPU-bound).
+    pub sim_queue: Arc<tokio::sync::Semaphore>,
+    /// The last identified parameters.
+    pub params: Arc<Mutex<Option<Value>>>,
+    /// Server version.
+    pub version: &'static str,
+}
+
+impl std::fmt::Debug for AppState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("AppState")
+            .field("info", &self.info)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Failure to set the server up.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    /// Unknown propeller preset.
+    #[error("unknown propeller `{0}` (presets: 15x8, 21x10)")]
+    UnknownProp(String),
+    /// The data directory is unusable.
+    #[error("data directory: {0}")]
+    Storage(#[from] storage::StorageError),
+    /// The rig could not be set up.
+    #[error("rig: {0}")]
+    Rig(rig::RigError),
+}
+
+impl AppState {
+    /// State for `rig` described by `info`, storing in `storage`. Needs a tokio runtime.
+    pub fn new(
+        rig: rig::RigHandle,
+        info: RigInfo,
+        storage: storage::Storage,
+        security: security::SecurityConfig,
+    ) -> Self {
+        Self {
+            rig,
+            info: Arc::new(info),
+            jobs: jobs::Jobs::new(),
+            storage,
+            security: Arc::new(security),
+            streams: Arc::new(api::stream::StreamTracker::default()),
+            rig_queue: Arc::new(tokio::sync::Mutex::new(())),
+            sim_queue: Arc::new(tokio::sync::Semaphore::new(1)),
+            params: Arc::new(Mutex::new(None)),
+            version: env!("CARGO_PKG_VERSION"),
+        }
+    }
+
+    /// State with the built-in virtual rig (propeller preset `prop`) and data directory
+    /// `data`. Needs a tokio runtime (the rig service is spawned on it).
+    pub fn with_virtual_rig(
+        prop: &str,
+        data: impl Into<std::path::PathBuf>,
+        security: security::SecurityConfig,
+    ) -> Result<Self, SetupError> {
+        if !identify::propeller::Propeller::PRESET_NAMES.contains(&prop) {
+            return Err(SetupError::UnknownProp(prop.to_owned()));
+        }
+        let storage = storage::Storage::open(data)?;
+        let seed = rand::random::<u64>();
+        let (stand, truth) = rig::stand_link::LinkedStand::virtual_rig(prop, seed)
+            .map_err(SetupError::Rig)?;
+        let info = RigInfo::from_truth(&truth, prop);
+        let rig = rig::RigHandle::spawn(Box::new(stand), rig::Limits::for_prop(prop));
+        Ok(Self::new(rig, info, storage, security))
+    }
+
+    /// The current parameters (last identify result), if any.
+    pub fn current_params(&self) -> Option<Value> {
+        self.params
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone()
+    }
+}

@@ -1,3 +1,31 @@
 //! # web
 //!
-//! The dashboard's askama templates and static assets.
+//! The thrustlab dashboard: server-rendered page shells (askama templates in `templates/`)
+//! and the static assets they load (`static/`: the stylesheet, a small hand-written SVG
+//! chart library and one script per page). Nothing is fetched from a CDN and there is no
+//! third-party JavaScript.
+//!
+//! The server only routes: `GET /{page}` → [`render_page`], `GET /static/{path}` →
+//! [`asset`]. Pages receive what the server knows up front in a [`PageContext`] and fetch
+//! everything else from the JSON API (`/api/...`) with same-origin `fetch` and the
+//! `/api/stream` Server-Sent Events.
+
+mod assets;
+mod pages;
+
+pub use assets::{ASSETS, asset};
+pub use pages::{PAGES, PageContext, page_title, render_page};
+
+/// Why a page could not be rendered.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The askama template failed while rendering.
+    #[error("rendering the `{page}` page failed: {source}")]
+    Render {
+        /// Name of the page (one of [`PAGES`]).
+        page: &'static str,
+        /// The template engine's error.
+        #[source]
+        source: askama::Error,
+    },
+}

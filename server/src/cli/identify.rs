@@ -1,12 +1,151 @@
-//! `thrustlab identify`.
+//! `thrustlab identify FILE…`: fits propeller (and, where the data allow, motor) constants
+//! with uncertainty and diagnostics, prints a report (text or JSON), and optionally writes
+//! a parameter file and SVG figures.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
+
+use anyhow::Context;
+use identify::import::{ImportOptions, load};
+use identify::params::Params;
+use identify::report::{Analysis, analyse, build, render_text};
+use identify::units::{M_PER_INCH, per_rad_s2_to_per_rpm2};
 
 /// Arguments of `thrustlab identify`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// Data files: thrustlab run CSVs, RCbenchmark logs, tidy CSV tables, APC PER3 `.dat`,
+    /// UIUC static files, or a dynamometer grid directory. The format is detected.
+    #[arg(required = true, value_name = "FILE")]
+    pub files: Vec<PathBuf>,
+    /// Print the report as JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the identified constants of the first propeller to this parameter file.
+    #[arg(long, value_name = "PARAMS_JSON")]
+    pub out: Option<PathBuf>,
+    /// Write SVG figures (fit with 95 % band, residuals, comparison) into this directory.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
+    /// Air density, kg/m³ (overrides the files), for the dimensionless coefficients.
+    #[arg(long, value_name = "KG_M3")]
+    pub rho: Option<f64>,
+    /// Ignore points faster than this, r/min.
+    #[arg(long, value_name = "RPM")]
+    pub max_rpm: Option<f64>,
+    /// Motor pole pairs, to turn an electrical speed into a mechanical one.
+    #[arg(long, value_name = "N")]
+    pub pole_pairs: Option<u32>,
+    /// Unit of a thrust column whose header has none: gf, kgf, N, lbf.
+    #[arg(long, value_name = "UNIT")]
+    pub thrust_unit: Option<String>,
+    /// Unit of a torque column whose header has none: N·m, lbf·in.
+    #[arg(long, value_name = "UNIT")]
+    pub torque_unit: Option<String>,
+    /// Propeller diameter, inches (UIUC files, or to get C_T when the file lacks it).
+    #[arg(long, value_name = "IN")]
+    pub diameter_in: Option<f64>,
+    /// A reference data file (e.g. APC PER3) whose C_th each fit is compared with.
+    #[arg(long, value_name = "FILE")]
+    pub reference: Option<PathBuf>,
+}
 
 /// Runs the subcommand.
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("`thrustlab identify` is not built yet")
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    if let Some(r) = args.rho {
+        anyhow::ensure!(
+            r > 0.0 && r.is_finite(),
+            "--rho must be a positive density in kg/m³, got {r}"
+        );
+    }
+    let opts = ImportOptions {
+        max_rpm: args.max_rpm,
+        rho_kg_m3: args.rho,
+        diameter_m: args.diameter_in.map(|d| d * M_PER_INCH),
+        pole_pairs: args.pole_pairs,
+        thrust_unit: args.thrust_unit.clone(),
+        torque_unit: args.torque_unit.clone(),
+    };
+    let mut analyses: Vec<Analysis> = Vec::new();
+    for f in &args.files {
+        let ds = load(f, &opts)?;
+        let a = analyse(ds, args.rho).with_context(|| format!("fitting {}", f.display()))?;
+        analyses.push(a);
+    }
+    let reference = match &args.reference {
+        Some(r) => {
+            let a = analyse(load(r, &opts)?, args.rho)
+                .with_context(|| format!("fitting the reference {}", r.display()))?;
+            let fit = a
+                .propeller
+                .as_ref()
+                .with_context(|| format!("the reference {} has no thrust data", r.display()))?;
+            Some((a.dataset.name(), per_rad_s2_to_per_rpm2(fit.thrust.k.value)))
+        }
+        None => None,
+    };
+    let report = build(&analyses, reference.as_ref().map(|(n, v)| (n.as_str(), *v)));
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", render_text(&report));
+    }
+    if let Some(out) = &args.out {
+        let first = analyses
+            .iter()
+            .find_map(|a| a.identified_propeller().map(|p| (a, p)))
+            .context("--out: no propeller could be identified from the files (no thrust data)")?;
+        let (a, prop) = first;
+        anyhow::ensure!(
+            prop.diameter_m > 0.0,
+            "--out: the diameter of {} is unknown (not in the file, its name or a run.json): pass --diameter-in",
+            a.dataset.name()
+        );
+        // Pole pairs only convert electrical to mechanical speed; the fit cannot see them.
+        let pole_pairs = args.pole_pairs.unwrap_or(7);
+        let motor = analyses.iter().find_map(|m| m.motor.to_params(pole_pairs));
+        if motor.is_some() && args.pole_pairs.is_none() {
+            eprintln!(
+                "note: motor pole pairs not given (--pole-pairs): 7 written to {}",
+                out.display()
+            );
+        }
+        let params = Params::new(prop, motor, vec![a.dataset.meta.source.clone()]);
+        params.save(out)?;
+        if analyses.iter().filter(|a| a.propeller.is_some()).count() > 1 {
+            eprintln!(
+                "note: {} holds the first propeller ({}) only",
+                out.display(),
+                a.dataset.name()
+            );
+        }
+    }
+    if let Some(dir) = &args.plot {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating the plot directory {}", dir.display()))?;
+        let fits: Vec<(String, &identify::fit::propeller_fit::OriginFit)> = analyses
+            .iter()
+            .filter_map(|a| a.propeller.as_ref().map(|f| (a.dataset.name(), &f.thrust)))
+            .collect();
+        for (name, fit) in &fits {
+            let stem: String = name
+                .chars()
+                .map(|c| {
+                    if c.is_alphanumeric() || c == '.' || c == '-' {
+                        c
+                    } else {
+                        '_'
+                    }
+                })
+                .collect();
+            identify::plot::fit_figure(&dir.join(format!("{stem}-fit.svg")), name, fit)?;
+            identify::plot::residual_figure(&dir.join(format!("{stem}-residuals.svg")), name, fit)?;
+        }
+        if fits.len() >= 2 {
+            let pairs: Vec<(&str, &identify::fit::propeller_fit::OriginFit)> =
+                fits.iter().map(|(n, f)| (n.as_str(), *f)).collect();
+            identify::plot::side_by_side(&dir.join("comparison.svg"), &pairs)?;
+        }
+    }
+    Ok(ExitCode::SUCCESS)
 }

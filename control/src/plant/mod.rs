@@ -1,0 +1,169 @@
+//! The plant: the vehicle's altitude axis driven by its rotors.
+//!
+//! ```text
+//! m z̈ = Σ F_i − m g + d₃,   d₃ = ½ ρ C_d A (w − ż)|w − ż|           (paper eq. 13 with g)
+//! F_i = k_T ω_i² (1 − k_axial (ż − w)/V_pitch,i),  V_pitch,i = ω_i p / 2π  (axial inflow)
+//! ```
+//!
+//! Attitude is level (cos φ cos θ = 1). Each rotor is the armature-voltage motor of
+//! `identify::motor` loaded by its propeller's torque, advanced with the exact-ZOH
+//! [`DiscreteMotor`]; the armature voltage is clamped to `[0, U_bus]`, the battery voltage
+//! less the sag `R_bat Σ I`. The vehicle is advanced with the acceleration held over the
+//! step (exact for that acceleration), and the ground (z = 0) stops a descent.
+
+mod vehicle;
+
+pub use vehicle::VehicleParams;
+
+use identify::motor::{DiscreteMotor, MotorState};
+use identify::units::G0;
+use std::f64::consts::PI;
+
+use crate::error::{ControlError, positive};
+
+/// The most rotors a [`Plant`] holds (fixed storage, no allocation in the loop).
+pub const MAX_ROTORS: usize = 8;
+
+/// Full state and the last step's outputs.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PlantState {
+    /// Altitude, m.
+    pub z: f64,
+    /// Vertical speed, m/s.
+    pub vz: f64,
+    /// Motor states.
+    pub motors: [MotorState; MAX_ROTORS],
+}
+
+/// The vehicle and its rotors, integrated at a fixed step.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    params: VehicleParams,
+    motor: DiscreteMotor,
+    dt: f64,
+    state: PlantState,
+    /// Armature voltage applied over the last step, per rotor, V.
+    applied_v: [f64; MAX_ROTORS],
+    /// Bus voltage over the last step, V.
+    bus_v: f64,
+}
+
+impl Plant {
+    /// A plant integrated at step `dt` (s), at altitude `z0` (m), at rest, with every rotor
+    /// spinning at hover speed (so a run can start in the air).
+    pub fn new(params: VehicleParams, dt: f64, z0: f64) -> Result<Self, ControlError> {
+        params.validate()?;
+        positive("dt", dt)?;
+        if params.rotors > MAX_ROTORS {
+            return Err(ControlError::InvalidParameter {
+                name: "rotors",
+                value: params.rotors as f64,
+                why: "at most 8",
+            });
+        }
+        let motor = DiscreteMotor::new(params.motor.clone(), dt);
+        let mut state = PlantState {
+            z: z0,
+            ..PlantState::default()
+        };
+        let w = params
+            .propeller
+            .speed_for_thrust(params.hover_thrust_per_rotor_n());
+        let p = &params.motor;
+        let current = (params.propeller.torque(w) + p.b * w + p.friction(w)) / p.k_t;
+        for m in state.motors.iter_mut().take(params.rotors) {
+            *m = MotorState { current, omega: w };
+        }
+        Ok(Self {
+            bus_v: params.battery_v,
+            params,
+            motor,
+            dt,
+            state,
+            applied_v: [0.0; MAX_ROTORS],
+        })
+    }
+
+    /// The vehicle.
+    pub fn params(&self) -> &VehicleParams {
+        &self.params
+    }
+
+    /// The integration step, s.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// The state.
+    pub fn state(&self) -> &PlantState {
+        &self.state
+    }
+
+    /// The bus voltage over the last step, V (the limit of the armature voltages).
+    pub fn bus_voltage(&self) -> f64 {
+        self.bus_v
+    }
+
+    /// The armature voltages applied over the last step, V.
+    pub fn applied_voltages(&self) -> &[f64] {
+        &self.applied_v[..self.params.rotors]
+    }
+
+    /// Thrust of one rotor at speed `omega` with climb speed through the air `v_rel = ż − w`.
+    pub fn rotor_thrust(&self, omega: f64, v_rel: f64) -> f64 {
+        let prop = &self.params.propeller;
+        let w = omega.max(0.0);
+        // k_T ω² (1 − k V/(ω p/2π)) = k_T ω² − k_T k ω V 2π/p; thrust stays ≥ 0.
+        let drop = self.params.k_axial * prop.k_t * w * v_rel * 2.0 * PI / prop.pitch_m;
+        (prop.thrust(w) - drop).max(0.0)
+    }
+
+    /// Total rotor thrust now, N, in wind `w` (m/s, upwards).
+    pub fn total_thrust(&self, wind: f64) -> f64 {
+        let v_rel = self.state.vz - wind;
+        self.state.motors[..self.params.rotors]
+            .iter()
+            .map(|m| self.rotor_thrust(m.omega, v_rel))
+            .sum()
+    }
+
+    /// Vertical drag force d₃ now, N, in wind `w` (m/s, upwards).
+    pub fn drag(&self, wind: f64) -> f64 {
+        let rel = wind - self.state.vz;
+        0.5 * self.params.rho_kg_m3 * self.params.drag_area_m2 * rel * rel.abs()
+    }
+
+    /// Vertical acceleration now, m/s², in wind `w`.
+    pub fn acceleration(&self, wind: f64) -> f64 {
+        (self.total_thrust(wind) + self.drag(wind)) / self.params.mass_kg - G0
+    }
+
+    /// Advances one step with armature voltage commands `u` (V, one per rotor; clamped to
+    /// `[0, U_bus]`) and vertical wind `wind` (m/s) held over the step. Returns the
+    /// electrical power drawn from the bus, W.
+    pub fn step(&mut self, u: &[f64], wind: f64) -> f64 {
+        let n = self.params.rotors;
+        let total_current: f64 = self.state.motors[..n].iter().map(|m| m.current).sum();
+        self.bus_v =
+            (self.params.battery_v - self.params.battery_r_ohm * total_current.max(0.0)).max(0.0);
+        let acc = self.acceleration(wind);
+        let prop = &self.params.propeller;
+        let mut power = 0.0;
+        for i in 0..n {
+            let ua = u.get(i).copied().unwrap_or(0.0).clamp(0.0, self.bus_v);
+            self.applied_v[i] = ua;
+            let before = self.state.motors[i].current;
+            self.motor
+                .step(&mut self.state.motors[i], ua, |w| prop.torque(w));
+            power += ua * 0.5 * (before + self.state.motors[i].current);
+        }
+        let s = &mut self.state;
+        s.z += s.vz * self.dt + 0.5 * acc * self.dt * self.dt;
+        s.vz += acc * self.dt;
+        if s.z <= 0.0 {
+            s.z = 0.0;
+            s.vz = s.vz.max(0.0);
+        }
+        power
+    }
+}

@@ -1,0 +1,92 @@
+//! Least-squares identification with uncertainty.
+//!
+//! * [`linalg`]: linear least squares by QR (faer) with the parameter covariance.
+//! * [`propeller_fit`]: `F = k_T ω²`, `Q = k_Q ω²` through the origin, goodness of fit.
+//! * [`diagnostics`]: residual structure (runs test), heteroscedasticity (Breusch–Pagan),
+//!   the alternative model `F = a ω² + b ω³` compared by AIC/BIC.
+//! * [`compare`]: up- vs down-sweep, repeated runs, two propellers, a reference.
+//! * [`motor_fit`]: `U = R_a I + K_e ω`, `Q = K_t (I − I₀)`, and J, B, T_f (and L_a when the
+//!   sample rate resolves it) from duty steps by Levenberg–Marquardt.
+
+pub mod compare;
+pub mod diagnostics;
+pub mod linalg;
+pub mod motor_fit;
+pub mod propeller_fit;
+
+use serde::{Deserialize, Serialize};
+
+use crate::stats::t_quantile;
+
+/// Why a fit could not be made.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum FitError {
+    /// Fewer observations than the fit needs.
+    #[error("{what}: {got} usable points, at least {need} needed")]
+    TooFewPoints {
+        /// What was being fitted.
+        what: String,
+        /// Points available.
+        got: usize,
+        /// Points needed.
+        need: usize,
+    },
+    /// The regressors do not determine the parameters.
+    #[error("{what}: the regressors are (numerically) linearly dependent")]
+    RankDeficient {
+        /// What was being fitted.
+        what: String,
+    },
+    /// NaN or infinite input.
+    #[error("{what}: non-finite value at point {index}")]
+    NonFinite {
+        /// What was being fitted.
+        what: String,
+        /// Index of the offending point.
+        index: usize,
+    },
+}
+
+/// A parameter estimate with its standard error and 95 % confidence interval (Student t
+/// with the fit's residual degrees of freedom).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Estimate {
+    /// Best estimate.
+    pub value: f64,
+    /// Standard error.
+    pub std_err: f64,
+    /// 95 % confidence interval `[lo, hi]`.
+    pub ci95: [f64; 2],
+}
+
+impl Estimate {
+    /// An estimate with a t-based 95 % interval on `dof` degrees of freedom.
+    pub fn new(value: f64, std_err: f64, dof: f64) -> Self {
+        let t = if dof > 0.0 {
+            t_quantile(0.975, dof)
+        } else {
+            f64::INFINITY
+        };
+        let half = t * std_err;
+        Self {
+            value,
+            std_err,
+            ci95: [value - half, value + half],
+        }
+    }
+
+    /// The same estimate in other units (`value × factor`; the interval scales too).
+    pub fn scaled(&self, factor: f64) -> Self {
+        let (a, b) = (self.ci95[0] * factor, self.ci95[1] * factor);
+        Self {
+            value: self.value * factor,
+            std_err: self.std_err * factor.abs(),
+            ci95: [a.min(b), a.max(b)],
+        }
+    }
+
+    /// True when `x` lies inside the 95 % interval.
+    pub fn covers(&self, x: f64) -> bool {
+        self.ci95[0] <= x && x <= self.ci95[1]
+    }
+}

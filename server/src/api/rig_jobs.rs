@@ -1,0 +1,295 @@
+//! `/api/sweeps` and `/api/speed-tests`: jobs that run on the rig, one at a time, in order.
+//! A job needs the rig armed by the calling session when it is created; its results are
+//! stored as a run (also partial results of a cancelled or cut-off job).
+
+use axum::Extension;
+use axum::extract::{Path, State};
+use axum::http::StatusCode;
+use axum::response::IntoResponse;
+use serde_json::{Value, json};
+
+use crate::AppState;
+use crate::api::rig::refusal;
+use crate::error::{ApiError, ApiJson};
+use crate::jobs::{JobCtl, JobKind, JobStatus};
+use crate::rig::ProgramEnd;
+use crate::security::Session;
+use crate::speed_test::{SpeedTestProgram, SpeedTestRequest};
+use crate::storage::{RunMeta, rfc3339_now};
+use crate::sweep::{StepResult, SweepProgram, SweepRequest, steps_csv};
+
+/// `GET /api/jobs`: the jobs of this process that have not ended.
+pub async fn active(State(state): State<AppState>) -> ApiJson<Value> {
+    ApiJson(json!(state.jobs.active()))
+}
+
+/// Checks that `session` may start a rig job now.
+fn may_start(state: &AppState, session: &str) -> Result<(), ApiError> {
+    let st = state.rig.status();
+    if let Some(c) = &st.cutoff {
+        return Err(refusal(crate::rig::Refusal::CutOff(c.reason.clone())));
+    }
+    match st.controller.as_deref() {
+        Some(c) if c != session => Err(refusal(crate::rig::Refusal::Busy)),
+        _ if !st.armed => Err(refusal(crate::rig::Refusal::NotArmed)),
+        _ => Ok(()),
+    }
+}
+
+fn end_status(end: &ProgramEnd) -> (JobStatus, String) {
+    match end {
+        ProgramEnd::Completed => (JobStatus::Done, "completed".into()),
+        ProgramEnd::Cancelled => (JobStatus::Cancelled, "cancelled".into()),
+        ProgramEnd::CutOff(c) => (
+            JobStatus::Failed,
+            if c.limit != 0.0 {
+                format!("cut off: {} ({} beyond {})", c.reason, c.value, c.limit)
+            } else {
+                format!("cut off: {}", c.reason)
+            },
+        ),
+        ProgramEnd::Stopped(why) => (JobStatus::Failed, format!("stopped: {why}")),
+    }
+}
+
+fn accepted(ctl: &JobCtl) -> (StatusCode, ApiJson<Value>) {
+    (
+        StatusCode::ACCEPTED,
+        ApiJson(json!({"id": ctl.id(), "status": "queued"})),
+    )
+}
+
+/// Waits for the rig queue, then starts the program. Returns false (job ended) if cancelled
+/// while queued or refused by the rig.
+async fn start_on_rig(
+    state: &AppState,
+    ctl: &JobCtl,
+    session: &str,
+    program: Box<dyn crate::rig::Program>,
+) -> bool {
+    if ctl.is_cancelled() {
+        ctl.finish(JobStatus::Cancelled, "cancelled while queued", None);
+        return false;
+    }
+    if let Err(r) = state.rig.start(session, ctl.id(), program).await {
+        ctl.finish(JobStatus::Failed, &format!("could not start: {r}"), None);
+        return false;
+    }
+    ctl.running("running");
+    // A cancel that arrived between the queue and the start.
+    if ctl.is_cancelled() {
+        state.rig.cancel(ctl.id()).await;
+    }
+    true
+}
+
+fn persist(
+    state: &AppState,
+    ctl: &JobCtl,
+    meta: RunMeta,
+    result: Value,
+    files: Vec<(String, Vec<u8>)>,
+    status: JobStatus,
+    message: &str,
+) {
+    match state.storage.save_run(&meta, &result, &files) {
+        Ok(()) => ctl.finish(status, message, Some(result)),
+        Err(e) => ctl.finish(
+            JobStatus::Failed,
+            &format!("{message}; but storing the run failed: {e}"),
+            Some(result),
+        ),
+    }
+}
+
+/// `POST /api/sweeps`.
+pub async fn create_sweep(
+    State(state): State<AppState>,
+    Extension(s): Extension<Session>,
+    ApiJson(req): ApiJson<SweepRequest>,
+) -> Result<impl IntoResponse, ApiError> {
+    req.plan.validate().map_err(ApiError::bad_request)?;
+    let prop = req.prop.clone().unwrap_or_else(|| state.info.prop.clone());
+    if !identify::propeller::Propeller::PRESET_NAMES.contains(&prop.as_str())
+        && (prop.is_empty() || prop.len() > 40)
+    {
+        return Err(ApiError::bad_request(format!(
+            "prop: `{prop}` is not a propeller name (e.g. 15x8)"
+        )));
+    }
+    if state.info.is_virtual && prop != state.info.prop {
+        return Err(ApiError::bad_request(format!(
+            "prop: the virtual rig has a {} mounted (start the server with --prop {prop})",
+            state.info.prop
+        )));
+    }
+    may_start(&state, &s.0)?;
+    let ctl = state.jobs.create(JobKind::Sweep);
+    let resp = accepted(&ctl);
+    let st = state.clone();
+    tokio::spawn(async move {
+        let _turn = st.rig_queue.clone().lock_owned().await;
+        let (program, done) = SweepProgram::new(req.plan.clone(), ctl.clone());
+        if !start_on_rig(&st, &ctl, &s.0, Box::new(program)).await {
+            return;
+        }
+        let (steps, end) = done.await.unwrap_or((
+            Vec::new(),
+            ProgramEnd::Stopped("the rig service stopped".into()),
+        ));
+        let (status, message) = end_status(&end);
+        let result = sweep_result(ctl.id(), &prop, &req, &steps, &message);
+        let meta = RunMeta {
+            id: ctl.id().to_owned(),
+            kind: "sweep".into(),
+            created: rfc3339_now(),
+            label: req
+                .label
+                .clone()
+                .unwrap_or_else(|| format!("{prop} sweep, {} steps", steps.len())),
+            prop: Some(prop),
+            status: status.as_str().into(),
+            files: vec!["steps.csv".into(), "run.json".into()],
+        };
+        let files = vec![("steps.csv".to_owned(), steps_csv(&steps))];
+        persist(&st, &ctl, meta, result, files, status, &message);
+    });
+    Ok(resp)
+}
+
+fn sweep_result(
+    id: &str,
+    prop: &str,
+    req: &SweepRequest,
+    steps: &[StepResult],
+    outcome: &str,
+) -> Value {
+    json!({"run_id": id, "prop": prop, "plan": req.plan, "steps": steps, "outcome": outcome})
+}
+
+/// A job's JSON from memory, else from storage (jobs of an earlier process).
+pub(crate) fn job_json(state: &AppState, id: &str, kind: JobKind) -> Result<Value, ApiError> {
+    if let Some(v) = state.jobs.get(id)
+        && v.event.kind == kind
+    {
+        return Ok(json!({"id": id, "kind": kind, "status": v.event.status,
+            "progress": v.event.progress, "message": v.event.message, "result": v.result}));
+    }
+    match state.storage.load_run(id) {
+        Ok(Some((meta, result))) if meta.kind == kind.as_str() => Ok(json!({"id": id,
+            "kind": kind, "status": meta.status, "progress": 1.0, "message": meta.label,
+            "result": result})),
+        Ok(_) => Err(ApiError::not_found(format!(
+            "no {} with id `{id}`",
+            kind.as_str()
+        ))),
+        Err(e) => Err(ApiError::internal(e.to_string())),
+    }
+}
+
+async fn cancel(state: &AppState, id: &str, kind: JobKind) -> Result<ApiJson<Value>, ApiError> {
+    match state.jobs.get(id) {
+        Some(v) if v.event.kind == kind => {
+            state.jobs.request_cancel(id);
+            state.rig.cancel(id).await;
+            Ok(ApiJson(
+                json!({"id": id, "cancelled": !v.event.status.is_final()}),
+            ))
+        }
+        _ => Err(ApiError::not_found(format!(
+            "no running {} with id `{id}`",
+            kind.as_str()
+        ))),
+    }
+}
+
+/// `GET /api/sweeps/{id}`.
+pub async fn get_sweep(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<ApiJson<Value>, ApiError> {
+    job_json(&state, &id, JobKind::Sweep).map(ApiJson)
+}
+
+/// `DELETE /api/sweeps/{id}`: cancels (the motor goes to zero).
+pub async fn cancel_sweep(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<ApiJson<Value>, ApiError> {
+    cancel(&state, &id, JobKind::Sweep).await
+}
+
+/// `POST /api/speed-tests`.
+pub async fn create_speed_test(
+    State(state): State<AppState>,
+    Extension(s): Extension<Session>,
+    ApiJson(req): ApiJson<SpeedTestRequest>,
+) -> Result<impl IntoResponse, ApiError> {
+    req.validate(state.info.max_rpm)
+        .map_err(ApiError::bad_request)?;
+    may_start(&state, &s.0)?;
+    let rate = req.rate_hz.unwrap_or(state.info.loop_rate_hz);
+    let ctl = state.jobs.create(JobKind::SpeedTest);
+    let resp = accepted(&ctl);
+    let st = state.clone();
+    tokio::spawn(async move {
+        let _turn = st.rig_queue.clone().lock_owned().await;
+        let b0 = st.info.b0;
+        let (program, done) = SpeedTestProgram::new(
+            &req,
+            rate,
+            b0,
+            st.info.supply_v,
+            st.info
+                .motor_ke_ra
+                .map(|(k_e, r_a)| (k_e, r_a, st.info.loop_current_limit_a)),
+            ctl.clone(),
+        );
+        if !start_on_rig(&st, &ctl, &s.0, Box::new(program)).await {
+            return;
+        }
+        let (rec, end) = done.await.unwrap_or((
+            Default::default(),
+            ProgramEnd::Stopped("the rig service stopped".into()),
+        ));
+        let (status, message) = end_status(&end);
+        let mut result = crate::speed_test::result_json(&req, &rec, rate, b0);
+        if let Some(o) = result.as_object_mut() {
+            o.insert("run_id".into(), json!(ctl.id()));
+            o.insert("outcome".into(), json!(message));
+        }
+        let meta = RunMeta {
+            id: ctl.id().to_owned(),
+            kind: "speed_test".into(),
+            created: rfc3339_now(),
+            label: req.label.clone().unwrap_or_else(|| {
+                format!(
+                    "{:?} step {}→{} r/min",
+                    req.controller, req.step.from_rpm, req.step.to_rpm
+                )
+            }),
+            prop: Some(st.info.prop.clone()),
+            status: status.as_str().into(),
+            files: vec!["series.csv".into(), "run.json".into()],
+        };
+        let files = vec![("series.csv".to_owned(), crate::speed_test::record_csv(&rec))];
+        persist(&st, &ctl, meta, result, files, status, &message);
+    });
+    Ok(resp)
+}
+
+/// `GET /api/speed-tests/{id}`.
+pub async fn get_speed_test(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<ApiJson<Value>, ApiError> {
+    job_json(&state, &id, JobKind::SpeedTest).map(ApiJson)
+}
+
+/// `DELETE /api/speed-tests/{id}`: cancels (the motor goes to zero).
+pub async fn cancel_speed_test(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<ApiJson<Value>, ApiError> {
+    cancel(&state, &id, JobKind::SpeedTest).await
+}

@@ -1,0 +1,654 @@
+//! The rig service: one owner task holds the stand and serialises every access to it.
+//!
+//! The owner runs a fixed-rate cycle (50 Hz idle, or the rate the running [`Program`] asks
+//! for): each cycle commands a duty and reads one [`Sample`] from the [`Stand`], checks the
+//! [`Limits`], lets the running program (a sweep or a speed test) choose the next duty, and
+//! publishes [`Telemetry`] on a broadcast channel at 50 Hz. Everything else (arming,
+//! estop, taring, starting and cancelling programs) reaches it as a [`Command`] over an mpsc
+//! channel, answered on a oneshot.
+//!
+//! Safety: every way out (disarm, estop, a limit, the link failing, a program finishing or
+//! panicking, the controlling tab closing, shutdown, the owner's channel closing) commands
+//! zero duty first. A cutoff latches until cleared. One session at a time controls the rig.
+
+pub mod limits;
+pub mod stand_link;
+
+use std::panic::AssertUnwindSafe;
+use std::time::{Duration, Instant};
+
+use futures::FutureExt;
+use futures::future::BoxFuture;
+use serde::Serialize;
+use tokio::sync::{broadcast, mpsc, oneshot, watch};
+use tokio::time::MissedTickBehavior;
+
+pub use limits::{Cutoff, Limits};
+
+/// Idle cycle (and telemetry) period: 50 Hz.
+pub const TELEMETRY_PERIOD: Duration = Duration::from_millis(20);
+/// Telemetry broadcast capacity: a slow SSE client that falls this far behind sees a gap.
+const TELEMETRY_CAPACITY: usize = 1024;
+
+/// One reading of the stand, SI units.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Sample {
+    /// Load-cell thrust (tared), N.
+    pub thrust_n: f64,
+    /// Reaction torque, N·m.
+    pub torque_nm: f64,
+    /// Shaft speed, r/min.
+    pub speed_rpm: f64,
+    /// Motor current, A.
+    pub current_a: f64,
+    /// Supply voltage at the ESC, V.
+    pub voltage_v: f64,
+    /// Motor (or ESC) temperature, °C.
+    pub temperature_c: f64,
+}
+
+/// A failure talking to the stand.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RigError {
+    /// The link to the ESC or the rig board failed.
+    #[error("link to the stand failed: {0} (check the cable and the power, then clear the cutoff)")]
+    Link(String),
+}
+
+/// The stand as the rig owner sees it: command a duty and read a sample, tare the load cell.
+pub trait Stand: Send {
+    /// Commands `duty` (0..1) and reads one sample (for a VESC: SET_DUTY then
+    /// GET_VALUES_SELECTIVE, plus the load cell).
+    fn cycle(&mut self, duty: f64) -> BoxFuture<'_, Result<Sample, RigError>>;
+    /// Zeroes the load cell at the present reading.
+    fn tare(&mut self) -> BoxFuture<'_, Result<(), RigError>>;
+    /// `virtual` or the address of the hardware.
+    fn label(&self) -> String;
+}
+
+/// How a program ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ProgramEnd {
+    /// It ran to its end.
+    Completed,
+    /// Cancelled on request.
+    Cancelled,
+    /// A cutoff (limit, estop, link loss, panic) stopped it.
+    CutOff(Cutoff),
+    /// The rig was disarmed, the controlling session left or the server is stopping.
+    Stopped(String),
+}
+
+/// A duty program run by the rig owner at its own rate (a sweep, a speed test).
+pub trait Program: Send {
+    /// Cycle period wanted.
+    fn period(&self) -> Duration;
+    /// Called every cycle with the newest sample and its time; returns the next duty, or
+    /// `None` when finished.
+    fn step(&mut self, at: Instant, sample: &Sample) -> Option<f64>;
+    /// Called once when the program ends, with the motor already commanded to zero.
+    fn end(&mut self, end: ProgramEnd);
+}
+
+/// One telemetry record as broadcast and sent on the SSE stream.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Telemetry {
+    /// Sequence number, +1 per record, from 0.
+    pub seq: u64,
+    /// Seconds since the rig service started.
+    pub t_s: f64,
+    /// Thrust, N.
+    pub thrust_n: f64,
+    /// Torque, N·m.
+    pub torque_nm: f64,
+    /// Speed, r/min.
+    pub speed_rpm: f64,
+    /// Motor current, A.
+    pub current_a: f64,
+    /// Supply voltage, V.
+    pub voltage_v: f64,
+    /// Temperature, °C.
+    pub temperature_c: f64,
+    /// Duty commanded, 0..1.
+    pub duty: f64,
+    /// Whether the rig is armed.
+    pub armed: bool,
+    /// Reason of the latched cutoff, if any.
+    pub cutoff: Option<String>,
+}
+
+/// A snapshot of the rig service's state.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RigStatus {
+    /// Armed (motor may be driven).
+    pub armed: bool,
+    /// The latched cutoff, if any.
+    pub cutoff: Option<Cutoff>,
+    /// Session id of the controlling session.
+    pub controller: Option<String>,
+    /// Duty commanded, 0..1.
+    pub duty: f64,
+    /// The newest sample.
+    pub sample: Sample,
+    /// Id of the job whose program is running.
+    pub job: Option<String>,
+    /// Whether the last exchange with the stand succeeded.
+    pub link_ok: bool,
+    /// `virtual` or the hardware address.
+    pub label: String,
+}
+
+/// Why the rig service refused a command.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Refusal {
+    /// Another session controls the rig.
+    #[error("the rig is controlled by another session; wait until it disarms")]
+    Busy,
+    /// A cutoff is latched.
+    #[error("a cutoff is latched ({0}); clear it first (POST /api/rig/clear)")]
+    CutOff(String),
+    /// The command needs the rig armed by this session.
+    #[error("the rig is not armed; arm it first (POST /api/rig/arm with {{\"confirm\": true}})")]
+    NotArmed,
+    /// A program (sweep or speed test) is running.
+    #[error("a job is running on the rig ({0}); cancel it or wait")]
+    ProgramRunning(String),
+    /// Taring needs the motor at rest.
+    #[error("the motor is driven; set the duty to zero before taring")]
+    MotorRunning,
+    /// The stand does not answer.
+    #[error("{0}")]
+    Link(String),
+    /// The rig service has stopped.
+    #[error("the rig service has stopped")]
+    Gone,
+}
+
+type Reply = oneshot::Sender<Result<(), Refusal>>;
+
+/// A request to the rig owner.
+enum Command {
+    Arm(String, Reply),
+    Disarm(String, Reply),
+    Estop(oneshot::Sender<()>),
+    Tare(String, Reply),
+    Clear(String, Reply),
+    SetDuty(String, f64, Reply),
+    Start(String, String, Box<dyn Program>, Reply),
+    Cancel(String, oneshot::Sender<bool>),
+    SessionGone(String),
+    Shutdown(oneshot::Sender<()>),
+}
+
+/// A cloneable handle to the rig owner task.
+#[derive(Clone)]
+pub struct RigHandle {
+    tx: mpsc::Sender<Command>,
+    telemetry: broadcast::Sender<Telemetry>,
+    status: watch::Receiver<RigStatus>,
+}
+
+impl std::fmt::Debug for RigHandle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RigHandle").finish_non_exhaustive()
+    }
+}
+
+impl RigHandle {
+    /// Starts the owner task for `stand` (on the current tokio runtime).
+    pub fn spawn(stand: Box<dyn Stand>, limits: Limits) -> Self {
+        let (tx, rx) = mpsc::channel(64);
+        let (telemetry, _) = broadcast::channel(TELEMETRY_CAPACITY);
+        let label = stand.label();
+        let (status_tx, status) = watch::channel(RigStatus {
+            armed: false,
+            cutoff: None,
+            controller: None,
+            duty: 0.0,
+            sample: Sample::default(),
+            job: None,
+            link_ok: false,
+            label,
+        });
+        let owner = Owner {
+            stand,
+            limits,
+            armed: false,
+            cutoff: None,
+            controller: None,
+            duty: 0.0,
+            sample: Sample::default(),
+            link_ok: false,
+            program: None,
+            telemetry: telemetry.clone(),
+            status: status_tx,
+            seq: 0,
+            ticks: 0,
+            started: Instant::now(),
+        };
+        tokio::spawn(owner.run(rx));
+        Self {
+            tx,
+            telemetry,
+            status,
+        }
+    }
+
+    async fn ask(&self, make: impl FnOnce(Reply) -> Command) -> Result<(), Refusal> {
+        let (reply, rx) = oneshot::channel();
+        self.tx.send(make(reply)).await.map_err(|_| Refusal::Gone)?;
+        rx.await.map_err(|_| Refusal::Gone)?
+    }
+
+    /// Arms the rig for `session`, which becomes its controller.
+    pub async fn arm(&self, session: &str) -> Result<(), Refusal> {
+        self.ask(|r| Command::Arm(session.to_owned(), r)).await
+    }
+
+    /// Stops any program, commands zero and disarms; releases control.
+    pub async fn disarm(&self, session: &str) -> Result<(), Refusal> {
+        self.ask(|r| Command::Disarm(session.to_owned(), r)).await
+    }
+
+    /// Emergency stop from anyone: zero, disarm, latch an `estop` cutoff.
+    pub async fn estop(&self) -> Result<(), Refusal> {
+        let (reply, rx) = oneshot::channel();
+        self.tx
+            .send(Command::Estop(reply))
+            .await
+            .map_err(|_| Refusal::Gone)?;
+        rx.await.map_err(|_| Refusal::Gone)
+    }
+
+    /// Tares the load cell (motor at rest).
+    pub async fn tare(&self, session: &str) -> Result<(), Refusal> {
+        self.ask(|r| Command::Tare(session.to_owned(), r)).await
+    }
+
+    /// Clears a latched cutoff; the rig stays disarmed.
+    pub async fn clear(&self, session: &str) -> Result<(), Refusal> {
+        self.ask(|r| Command::Clear(session.to_owned(), r)).await
+    }
+
+    /// Sets a manual duty (0..1) while armed by `session` and no program runs.
+    pub async fn set_duty(&self, session: &str, duty: f64) -> Result<(), Refusal> {
+        self.ask(|r| Command::SetDuty(session.to_owned(), duty, r))
+            .await
+    }
+
+    /// Starts `program` for job `job`; needs the rig armed by `session` and idle.
+    pub async fn start(
+        &self,
+        session: &str,
+        job: &str,
+        program: Box<dyn Program>,
+    ) -> Result<(), Refusal> {
+        self.ask(|r| Command::Start(session.to_owned(), job.to_owned(), program, r))
+            .await
+    }
+
+    /// Cancels the program of `job` if it is the one running; true if it was.
+    pub async fn cancel(&self, job: &str) -> bool {
+        let (reply, rx) = oneshot::channel();
+        if self
+            .tx
+            .send(Command::Cancel(job.to_owned(), reply))
+            .await
+            .is_err()
+        {
+            return false;
+        }
+        rx.await.unwrap_or(false)
+    }
+
+    /// Tells the owner that every stream of `session` has gone: if it controls the rig,
+    /// the motor stops and the rig disarms.
+    pub async fn session_gone(&self, session: &str) {
+        // If the owner is gone the motor is already stopped.
+        let _ = self.tx.send(Command::SessionGone(session.to_owned())).await;
+    }
+
+    /// Commands zero, disarms and stops the owner task.
+    pub async fn shutdown(&self) {
+        let (reply, rx) = oneshot::channel();
+        if self.tx.send(Command::Shutdown(reply)).await.is_ok() {
+            let _ = rx.await;
+        }
+    }
+
+    /// Subscribes to the telemetry broadcast.
+    pub fn subscribe(&self) -> broadcast::Receiver<Telemetry> {
+        self.telemetry.subscribe()
+    }
+
+    /// The present state.
+    pub fn status(&self) -> RigStatus {
+        self.status.borrow().clone()
+    }
+
+    /// A receiver of state changes.
+    pub fn watch(&self) -> watch::Receiver<RigStatus> {
+        self.status.clone()
+    }
+}
+
+struct Running {
+    job: String,
+    program: Box<dyn Program>,
+}
+
+struct Owner {
+    stand: Box<dyn Stand>,
+    limits: Limits,
+    armed: bool,
+    cutoff: Option<Cutoff>,
+    controller: Option<String>,
+    duty: f64,
+    sample: Sample,
+    link_ok: bool,
+    program: Option<Running>,
+    telemetry: broadcast::Sender<Telemetry>,
+    status: watch::Sender<RigStatus>,
+    seq: u64,
+    ticks: u64,
+    started: Instant,
+}
+
+fn ticker(period: Duration) -> tokio::time::Interval {
+    let mut t = tokio::time::interval(period);
+    t.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    t
+}
+
+impl Owner {
+    async fn run(mut self, mut rx: mpsc::Receiver<Command>) {
+        let mut period = self.period();
+        let mut tick = ticker(period);
+        loop {
+            tokio::select! {
+                biased;
+                cmd = rx.recv() => match cmd {
+                    Some(Command::Shutdown(reply)) => {
+                        self.stop_program(ProgramEnd::Stopped("the server is stopping".into())).await;
+                        self.armed = false;
+                        self.publish_status();
+                        let _ = reply.send(());
+                        break;
+                    }
+                    Some(cmd) => self.handle(cmd).await,
+                    None => {
+                        self.stop_program(ProgramEnd::Stopped("the rig service stopped".into())).await;
+                        self.zero().await;
+                        break;
+                    }
+                },
+                _ = tick.tick() => self.cycle().await,
+            }
+            if self.period() != period {
+                period = self.period();
+                tick = ticker(period);
+            }
+        }
+    }
+
+    fn period(&self) -> Duration {
+        self.program
+            .as_ref()
+            .map_or(TELEMETRY_PERIOD, |p| p.program.period())
+    }
+
+    fn control(&self, session: &str) -> Result<(), Refusal> {
+        match &self.controller {
+            Some(c) if c != session => Err(Refusal::Busy),
+            _ => Ok(()),
+        }
+    }
+
+    fn armed_by(&self, session: &str) -> Result<(), Refusal> {
+        self.control(session)?;
+        if let Some(c) = &self.cutoff {
+            return Err(Refusal::CutOff(c.reason.clone()));
+        }
+        if !self.armed {
+            return Err(Refusal::NotArmed);
+        }
+        Ok(())
+    }
+
+    async fn handle(&mut self, cmd: Command) {
+        match cmd {
+            Command::Arm(session, reply) => {
+                let r = self.control(&session).and_then(|()| match &self.cutoff {
+                    Some(c) => Err(Refusal::CutOff(c.reason.clone())),
+                    None if !self.link_ok => {
+                        Err(Refusal::Link("the stand does not answer yet".into()))
+                    }
+                    None => Ok(()),
+                });
+                if r.is_ok() {
+                    self.armed = true;
+                    self.controller = Some(session);
+                }
+                let _ = reply.send(r);
+            }
+            Command::Disarm(session, reply) => {
+                let r = self.control(&session);
+                if r.is_ok() {
+                    self.stop_program(ProgramEnd::Stopped("the rig was disarmed".into()))
+                        .await;
+                    self.disarm().await;
+                }
+                let _ = reply.send(r);
+            }
+            Command::Estop(reply) => {
+                self.latch(Cutoff::event("estop")).await;
+                let _ = reply.send(());
+            }
+            Command::Tare(session, reply) => {
+                let mut r = self.control(&session);
+                if r.is_ok() && (self.duty > 0.0 || self.program.is_some()) {
+                    r = Err(Refusal::MotorRunning);
+                }
+                if r.is_ok() {
+                    r = self
+                        .stand
+                        .tare()
+                        .await
+                        .map_err(|e| Refusal::Link(e.to_string()));
+                }
+                let _ = reply.send(r);
+            }
+            Command::Clear(session, reply) => {
+                let mut r = self.control(&session);
+                if r.is_ok() && !self.link_ok {
+                    r = Err(Refusal::Link(
+                        "the stand does not answer; fix the link before clearing".into(),
+                    ));
+                }
+                if r.is_ok() {
+                    self.cutoff = None;
+                    self.disarm().await;
+                }
+                let _ = reply.send(r);
+            }
+            Command::SetDuty(session, duty, reply) => {
+                let mut r = self.armed_by(&session);
+                if let (Ok(()), Some(p)) = (&r, &self.program) {
+                    r = Err(Refusal::ProgramRunning(p.job.clone()));
+                }
+                if r.is_ok() {
+                    self.duty = duty.clamp(0.0, 1.0);
+                }
+                let _ = reply.send(r);
+            }
+            Command::Start(session, job, program, reply) => {
+                let mut r = self.armed_by(&session);
+                if let (Ok(()), Some(p)) = (&r, &self.program) {
+                    r = Err(Refusal::ProgramRunning(p.job.clone()));
+                }
+                if r.is_ok() {
+                    self.duty = 0.0;
+                    self.program = Some(Running { job, program });
+                }
+                let _ = reply.send(r);
+            }
+            Command::Cancel(job, reply) => {
+                let running = self.program.as_ref().is_some_and(|p| p.job == job);
+                if running {
+                    self.stop_program(ProgramEnd::Cancelled).await;
+                }
+                let _ = reply.send(running);
+            }
+            Command::SessionGone(session) => {
+                if self.controller.as_deref() == Some(session.as_str()) {
+                    self.stop_program(ProgramEnd::Stopped(
+                        "the controlling browser tab closed".into(),
+                    ))
+                    .await;
+                    self.disarm().await;
+                }
+            }
+            Command::Shutdown(reply) => {
+                // Handled in `run`; kept exhaustive.
+                let _ = reply.send(());
+            }
+        }
+        self.publish_status();
+    }
+
+    /// Commands zero now (not at the next tick).
+    async fn zero(&mut self) {
+        self.duty = 0.0;
+        let r = AssertUnwindSafe(self.stand.cycle(0.0)).catch_unwind().await;
+        if let Ok(Ok(s)) = r {
+            self.sample = s;
+        }
+    }
+
+    async fn disarm(&mut self) {
+        self.zero().await;
+        self.armed = false;
+        self.controller = None;
+    }
+
+    /// Stops the running program (zero first), telling it why.
+    async fn stop_program(&mut self, end: ProgramEnd) {
+        if let Some(mut p) = self.program.take() {
+            self.zero().await;
+            let _ = std::panic::catch_unwind(AssertUnwindSafe(|| p.program.end(end)));
+        }
+    }
+
+    /// Zero, disarm, release control, end the program, latch the cutoff.
+    async fn latch(&mut self, c: Cutoff) {
+        self.zero().await;
+        self.stop_program(ProgramEnd::CutOff(c.clone())).await;
+        self.armed = false;
+        self.controller = None;
+        if self.cutoff.is_none() {
+            self.cutoff = Some(c);
+        }
+        self.publish_status();
+    }
+
+    async fn cycle(&mut self) {
+        let duty = if self.armed && self.cutoff.is_none() {
+            self.duty
+        } else {
+            0.0
+        };
+        let r = AssertUnwindSafe(self.stand.cycle(duty))
+            .catch_unwind()
+            .await;
+        let now = Instant::now();
+        match r {
+            Ok(Ok(s)) => {
+                self.sample = s;
+                self.link_ok = true;
+                if let Some(c) = self.limits.check(&s, duty) {
+                    self.latch(c).await;
+                } else if let Some(p) = self.program.as_mut() {
+                    let step =
+                        std::panic::catch_unwind(AssertUnwindSafe(|| p.program.step(now, &s)));
+                    match step {
+                        Ok(Some(d)) if self.armed => self.duty = d.clamp(0.0, 1.0),
+                        Ok(Some(_)) => {}
+                        Ok(None) => self.stop_program(ProgramEnd::Completed).await,
+                        Err(_) => self.latch(Cutoff::event("panic")).await,
+                    }
+                }
+            }
+            Ok(Err(e)) => {
+                let was_ok = self.link_ok;
+                self.link_ok = false;
+                if was_ok || self.armed || self.program.is_some() {
+                    self.latch(Cutoff {
+                        reason: "link_lost".into(),
+                        value: 0.0,
+                        limit: 0.0,
+                    })
+                    .await;
+                    tracing_free_log(&e.to_string());
+                }
+            }
+            Err(_) => {
+                self.link_ok = false;
+                self.latch(Cutoff::event("panic")).await;
+            }
+        }
+        self.ticks += 1;
+        let every = (TELEMETRY_PERIOD.as_secs_f64() / self.period().as_secs_f64())
+            .round()
+            .max(1.0) as u64;
+        if self.ticks % every == 0 {
+            self.publish_telemetry(now);
+        }
+        self.publish_status();
+    }
+
+    fn publish_telemetry(&mut self, now: Instant) {
+        let s = &self.sample;
+        let t = Telemetry {
+            seq: self.seq,
+            t_s: now.duration_since(self.started).as_secs_f64(),
+            thrust_n: s.thrust_n,
+            torque_nm: s.torque_nm,
+            speed_rpm: s.speed_rpm,
+            current_a: s.current_a,
+            voltage_v: s.voltage_v,
+            temperature_c: s.temperature_c,
+            duty: if self.armed { self.duty } else { 0.0 },
+            armed: self.armed,
+            cutoff: self.cutoff.as_ref().map(|c| c.reason.clone()),
+        };
+        self.seq += 1;
+        // No subscribers is fine.
+        let _ = self.telemetry.send(t);
+    }
+
+    fn publish_status(&self) {
+        let st = RigStatus {
+            armed: self.armed,
+            cutoff: self.cutoff.clone(),
+            controller: self.controller.clone(),
+            duty: if self.armed { self.duty } else { 0.0 },
+            sample: self.sample,
+            job: self.program.as_ref().map(|p| p.job.clone()),
+            link_ok: self.link_ok,
+            label: self.stand.label(),
+        };
+        self.status.send_if_modified(|old| {
+            if *old == st {
+                false
+            } else {
+                *old = st;
+                true
+            }
+        });
+    }
+}
+
+/// The server has no logging framework; link losses go to stderr.
+fn tracing_free_log(msg: &str) {
+    eprintln!("thrustlab: rig: {msg}");
+}

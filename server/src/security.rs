@@ -1,0 +1,242 @@
+//! Request guards: the access token (required when bound beyond loopback), the `Host` check
+//! against DNS rebinding, the `Origin` check on actuating requests (CSRF), and the session
+//! cookie that identifies who controls the rig.
+
+use std::net::SocketAddr;
+
+use axum::extract::{Request, State};
+use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Redirect, Response};
+
+use crate::AppState;
+use crate::error::ApiError;
+
+/// Cookie holding the session id.
+pub const SESSION_COOKIE: &str = "thrustlab_session";
+/// Cookie holding the access token.
+pub const TOKEN_COOKIE: &str = "thrustlab_token";
+/// Header alternative to the session cookie for API clients.
+pub const SESSION_HEADER: &str = "x-thrustlab-session";
+
+/// What the guards check against.
+#[derive(Debug, Clone)]
+pub struct SecurityConfig {
+    /// The bound address.
+    pub bind: SocketAddr,
+    /// The token, required on every request when set.
+    pub token: Option<String>,
+}
+
+impl SecurityConfig {
+    /// Loopback on `port`, no token.
+    pub fn loopback(port: u16) -> Self {
+        Self {
+            bind: SocketAddr::from(([127, 0, 0, 1], port)),
+            token: None,
+        }
+    }
+
+    /// Host names (with port) a request may address.
+    fn allowed_hosts(&self) -> Vec<String> {
+        let port = self.bind.port();
+        let ip = match self.bind.ip() {
+            std::net::IpAddr::V6(v6) => format!("[{v6}]"),
+            v4 => v4.to_string(),
+        };
+        let mut v: Vec<String> = [ip.as_str(), "localhost", "127.0.0.1", "[::1]"]
+            .iter()
+            .map(|h| format!("{h}:{port}"))
+            .collect();
+        if port == 80 {
+            v.extend([ip, "localhost".into(), "127.0.0.1".into(), "[::1]".into()]);
+        }
+        v
+    }
+}
+
+/// The session id a request carries, set by [`guard`] into the request's extensions.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Session(pub String);
+
+/// One cookie's value from the `Cookie` headers.
+pub fn cookie(headers: &HeaderMap, name: &str) -> Option<String> {
+    headers
+        .get_all(header::COOKIE)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(';'))
+        .filter_map(|kv| kv.trim().split_once('='))
+        .find(|(k, _)| *k == name)
+        .map(|(_, v)| v.to_owned())
+}
+
+/// Equality that takes the same time wherever the first difference is.
+fn same(a: &str, b: &str) -> bool {
+    a.len() == b.len()
+        && a.bytes()
+            .zip(b.bytes())
+            .fold(0u8, |acc, (x, y)| acc | (x ^ y))
+            == 0
+}
+
+fn valid_session(s: &str) -> bool {
+    (8..=64).contains(&s.len()) && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '-')
+}
+
+fn forbidden(code: &'static str, message: String) -> Response {
+    ApiError::new(StatusCode::FORBIDDEN, code, message).into_response()
+}
+
+/// The middleware applying every check, in order: Host, token, Origin (actuating only),
+/// then the session.
+pub async fn guard(State(state): State<AppState>, mut req: Request, next: Next) -> Response {
+    let cfg = &state.security;
+    let headers = req.headers();
+    // A missing Host is not a browser (browsers always send it), so it cannot be rebinding.
+    if let Some(host) = headers.get(header::HOST) {
+        let host = host.to_str().unwrap_or("").to_ascii_lowercase();
+        if !cfg.allowed_hosts().contains(&host) {
+            return forbidden(
+                "forbidden_host",
+                format!(
+                    "Host `{host}` is not this server's address ({}); use http://{}",
+                    cfg.bind, cfg.bind
+                ),
+            );
+        }
+    }
+    if let Some(token) = &cfg.token {
+        let query_token = req.uri().query().and_then(|q| {
+            q.split('&')
+                .filter_map(|kv| kv.split_once('='))
+                .find(|(k, _)| *k == "token")
+                .map(|(_, v)| v.to_owned())
+        });
+        if req.method() == Method::GET
+            && req.uri().path() == "/"
+            && let Some(t) = query_token
+        {
+            if !same(&t, token) {
+                return forbidden_token();
+            }
+            let mut resp = Redirect::to("/").into_response();
+            let c = format!("{TOKEN_COOKIE}={t}; Path=/; HttpOnly; SameSite=Strict");
+            if let Ok(v) = HeaderValue::from_str(&c) {
+                resp.headers_mut().append(header::SET_COOKIE, v);
+            }
+            return resp;
+        }
+        let bearer = headers
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "))
+            .map(str::to_owned);
+        let given = bearer.or_else(|| cookie(headers, TOKEN_COOKIE));
+        if !given.is_some_and(|g| same(&g, token)) {
+            return forbidden_token();
+        }
+    }
+    let actuating = matches!(
+        *req.method(),
+        Method::POST | Method::DELETE | Method::PUT | Method::PATCH
+    );
+    if actuating {
+        if let Some(origin) = headers.get(header::ORIGIN) {
+            let origin = origin.to_str().unwrap_or("").to_ascii_lowercase();
+            let ok = cfg
+                .allowed_hosts()
+                .iter()
+                .any(|h| origin == format!("http://{h}"));
+            if !ok {
+                return forbidden(
+                    "forbidden_origin",
+                    format!(
+                        "Origin `{origin}` may not change the rig; use the dashboard at http://{}",
+                        cfg.bind
+                    ),
+                );
+            }
+        } else if headers
+            .get("sec-fetch-site")
+            .is_some_and(|v| v.as_bytes() == b"cross-site")
+        {
+            return forbidden(
+                "forbidden_origin",
+                "cross-site requests may not change the rig".into(),
+            );
+        }
+    }
+    let existing = cookie(headers, SESSION_COOKIE)
+        .or_else(|| {
+            headers
+                .get(SESSION_HEADER)
+                .and_then(|v| v.to_str().ok())
+                .map(str::to_owned)
+        })
+        .filter(|s| valid_session(s));
+    let (session, fresh) = match existing {
+        Some(s) => (s, false),
+        None => (
+            format!(
+                "{:016x}{:016x}",
+                rand::random::<u64>(),
+                rand::random::<u64>()
+            ),
+            true,
+        ),
+    };
+    req.extensions_mut().insert(Session(session.clone()));
+    let mut resp = next.run(req).await;
+    if fresh {
+        let c = format!("{SESSION_COOKIE}={session}; Path=/; HttpOnly; SameSite=Strict");
+        if let Ok(v) = HeaderValue::from_str(&c) {
+            resp.headers_mut().append(header::SET_COOKIE, v);
+        }
+    }
+    resp
+}
+
+fn forbidden_token() -> Response {
+    ApiError::new(
+        StatusCode::UNAUTHORIZED,
+        "token_required",
+        "this server needs its access token: send `Authorization: Bearer <token>` or open /?token=<token> once",
+    )
+    .into_response()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reads_a_cookie_among_others() {
+        let mut h = HeaderMap::new();
+        h.insert(
+            header::COOKIE,
+            HeaderValue::from_static("a=1; thrustlab_session=abcdef0123456789; b=2"),
+        );
+        assert_eq!(
+            cookie(&h, SESSION_COOKIE).as_deref(),
+            Some("abcdef0123456789")
+        );
+        assert_eq!(cookie(&h, "c"), None);
+    }
+
+    #[test]
+    fn allowed_hosts_include_localhost_names_with_the_port() {
+        let c = SecurityConfig::loopback(8080);
+        let hosts = c.allowed_hosts();
+        assert!(hosts.contains(&"localhost:8080".to_owned()));
+        assert!(hosts.contains(&"127.0.0.1:8080".to_owned()));
+        assert!(!hosts.contains(&"evil.example:8080".to_owned()));
+    }
+
+    #[test]
+    fn token_comparison() {
+        assert!(same("secret", "secret"));
+        assert!(!same("secret", "secreT"));
+        assert!(!same("secret", "secret2"));
+    }
+}

@@ -1,0 +1,494 @@
+//! The closed-loop speed test: a host-side speed controller (first-order ADRC or PID) runs
+//! in the rig owner at a fixed rate; each cycle is one SET_DUTY + one GET_VALUES exchange.
+//! `u` is the armature voltage, so `duty = u / v_in`. The test records the response, the
+//! observer's disturbance estimate, the achieved loop rate and its jitter, and the step
+//! metrics (rise time 10–90 %, 2 % settling time, overshoot, IAE).
+
+use std::time::{Duration, Instant};
+
+use identify::units::rpm_to_rad_s;
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+use tokio::sync::oneshot;
+
+use crate::jobs::JobCtl;
+use crate::rig::{Program, ProgramEnd, Sample};
+use crate::speed_loop::{Ladrc1, Pid, SpeedController};
+
+/// Longest test (pre-step plus hold), s.
+pub const MAX_DURATION_S: f64 = 30.0;
+/// Most points per series in the JSON result (the CSV keeps all).
+const MAX_POINTS: usize = 3000;
+
+/// Which controller.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// First-order linear ADRC.
+    #[default]
+    Adrc,
+    /// PID.
+    Pid,
+}
+
+/// ADRC gains; `b0` defaults to the rig's `K_t / (J R_a)`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdrcGains {
+    /// Observer bandwidth, rad/s.
+    pub omega_o: f64,
+    /// Controller bandwidth, rad/s.
+    pub omega_c: f64,
+    /// Input gain, (rad/s²)/V.
+    pub b0: Option<f64>,
+    /// Order (only 1).
+    pub order: u8,
+}
+
+impl Default for AdrcGains {
+    fn default() -> Self {
+        Self {
+            omega_o: 150.0,
+            omega_c: 30.0,
+            b0: None,
+            order: 1,
+        }
+    }
+}
+
+/// PID gains in SI (error in rad/s, output in V).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PidGains {
+    /// V/(rad/s).
+    pub kp: f64,
+    /// V/rad.
+    pub ki: f64,
+    /// V/(rad/s²).
+    pub kd: f64,
+}
+
+impl Default for PidGains {
+    fn default() -> Self {
+        Self {
+            kp: 0.08,
+            ki: 0.8,
+            kd: 0.0,
+        }
+    }
+}
+
+/// The reference: `from_rpm` for `pre_s`, then `to_rpm` for `hold_s`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StepSpec {
+    /// Speed before the step, r/min.
+    pub from_rpm: f64,
+    /// Speed after the step, r/min.
+    pub to_rpm: f64,
+    /// Time after the step, s.
+    pub hold_s: f64,
+    /// Time before the step (spin-up to `from_rpm`), s.
+    pub pre_s: f64,
+}
+
+impl Default for StepSpec {
+    fn default() -> Self {
+        Self {
+            from_rpm: 2000.0,
+            to_rpm: 5000.0,
+            hold_s: 2.0,
+            pre_s: 1.0,
+        }
+    }
+}
+
+/// `POST /api/speed-tests` body.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SpeedTestRequest {
+    /// `adrc` or `pid`.
+    pub controller: ControllerKind,
+    /// ADRC gains.
+    pub adrc: AdrcGains,
+    /// PID gains.
+    pub pid: PidGains,
+    /// The step.
+    pub step: StepSpec,
+    /// Loop rate, Hz (50..=1000; the rig's default when omitted).
+    pub rate_hz: Option<f64>,
+    /// Label for the run list.
+    pub label: Option<String>,
+}
+
+impl SpeedTestRequest {
+    /// Checks the request; the error names the field.
+    pub fn validate(&self, max_rpm: f64) -> Result<(), String> {
+        let a = &self.adrc;
+        if a.order != 1 {
+            return Err(format!("adrc.order: only 1 is supported, got {}", a.order));
+        }
+        for (name, v) in [("adrc.omega_o", a.omega_o), ("adrc.omega_c", a.omega_c)] {
+            if !(v > 0.0 && v <= 5000.0) {
+                return Err(format!("{name} must be in (0, 5000] rad/s, got {v}"));
+            }
+        }
+        if let Some(b0) = a.b0
+            && !(b0 > 0.0 && b0.is_finite())
+        {
+            return Err(format!("adrc.b0 must be positive, got {b0}"));
+        }
+        let p = &self.pid;
+        for (name, v) in [("pid.kp", p.kp), ("pid.ki", p.ki), ("pid.kd", p.kd)] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(format!("{name} must be ≥ 0, got {v}"));
+            }
+        }
+        let s = &self.step;
+        for (name, v) in [("step.from_rpm", s.from_rpm), ("step.to_rpm", s.to_rpm)] {
+            if !(0.0..=max_rpm).contains(&v) {
+                return Err(format!("{name} must be in 0..={max_rpm} r/min, got {v}"));
+            }
+        }
+        if s.from_rpm == s.to_rpm {
+            return Err("step.to_rpm must differ from step.from_rpm".into());
+        }
+        if !(s.hold_s > 0.0 && s.pre_s >= 0.0 && s.pre_s + s.hold_s <= MAX_DURATION_S) {
+            return Err(format!(
+                "step.hold_s > 0 and step.pre_s + step.hold_s ≤ {MAX_DURATION_S} s, got {} + {}",
+                s.pre_s, s.hold_s
+            ));
+        }
+        if let Some(r) = self.rate_hz
+            && !(50.0..=1000.0).contains(&r)
+        {
+            return Err(format!("rate_hz must be in 50..=1000, got {r}"));
+        }
+        Ok(())
+    }
+}
+
+/// The recorded test.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Record {
+    /// Time since the start, s (at each cycle).
+    pub t_s: Vec<f64>,
+    /// Measured speed, r/min.
+    pub speed_rpm: Vec<f64>,
+    /// Reference, r/min.
+    pub ref_rpm: Vec<f64>,
+    /// Duty commanded.
+    pub duty: Vec<f64>,
+    /// Supply voltage, V.
+    pub voltage_v: Vec<f64>,
+    /// Disturbance estimate f̂, rad/s².
+    pub disturbance: Vec<f64>,
+}
+
+/// Step-response metrics.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Metrics {
+    /// 10–90 % rise time, s (`null` if never reached).
+    pub rise_time_s: Option<f64>,
+    /// Time after the step until the speed stays within 2 % of the step size, s.
+    pub settling_time_s: Option<f64>,
+    /// Peak beyond the target, % of the step.
+    pub overshoot_pct: f64,
+    /// ∫|r − y| dt after the step, r/min·s.
+    pub iae_rpm_s: f64,
+}
+
+/// Metrics of the response `y` (r/min at times `t`) to a step from `from` to `to` at `t_step`.
+pub fn metrics(t: &[f64], y: &[f64], from: f64, to: f64, t_step: f64) -> Metrics {
+    let size = to - from;
+    let pts: Vec<(f64, f64)> = t
+        .iter()
+        .zip(y)
+        .filter(|(ti, _)| **ti >= t_step)
+        .map(|(ti, yi)| (*ti - t_step, (yi - from) / size))
+        .collect();
+    let first = |level: f64| pts.iter().find(|(_, x)| *x >= level).map(|(ti, _)| *ti);
+    let rise = match (first(0.1), first(0.9)) {
+        (Some(a), Some(b)) => Some(b - a),
+        _ => None,
+    };
+    let settled = match pts.iter().rposition(|(_, x)| (x - 1.0).abs() > 0.02) {
+        None => pts.first().map(|_| 0.0),
+        Some(i) if i + 1 < pts.len() => Some(pts[i + 1].0),
+        Some(_) => None,
+    };
+    let peak = pts
+        .iter()
+        .map(|(_, x)| *x)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let overshoot = ((peak - 1.0) * 100.0).max(0.0);
+    let iae = pts
+        .windows(2)
+        .map(|w| (w[1].0 - w[0].0) * (1.0 - w[0].1).abs() * size.abs())
+        .sum();
+    Metrics {
+        rise_time_s: rise,
+        settling_time_s: settled,
+        overshoot_pct: if overshoot.is_finite() {
+            overshoot
+        } else {
+            0.0
+        },
+        iae_rpm_s: iae,
+    }
+}
+
+/// Achieved rate (Hz) and jitter (standard deviation of the period, ms) of cycle times.
+pub fn rate_and_jitter(t: &[f64]) -> (f64, f64) {
+    if t.len() < 3 {
+        return (0.0, 0.0);
+    }
+    let d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    let mean = d.iter().sum::<f64>() / d.len() as f64;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (d.len() - 1) as f64;
+    (1.0 / mean, var.sqrt() * 1e3)
+}
+
+/// The recorded data and how the test ended.
+pub type SpeedOutcome = (Record, ProgramEnd);
+
+/// A speed test running on the rig owner.
+pub struct SpeedTestProgram {
+    step: StepSpec,
+    v_max: f64,
+    current_limit: Option<(f64, f64, f64)>,
+    period: Duration,
+    ctl: Box<dyn SpeedController>,
+    start: Option<Instant>,
+    rec: Record,
+    job: JobCtl,
+    done: Option<oneshot::Sender<SpeedOutcome>>,
+}
+
+impl SpeedTestProgram {
+    /// The test of `req` at `rate_hz` with input gain `b0` (used when the request has none),
+    /// output up to `v_max` volts and, when `current_limit = (K_e, R_a, I_max)` is known, at
+    /// most `K_e ω + R_a I_max` (so a step from rest does not draw an inrush current).
+    pub fn new(
+        req: &SpeedTestRequest,
+        rate_hz: f64,
+        b0: f64,
+        v_max: f64,
+        current_limit: Option<(f64, f64, f64)>,
+        job: JobCtl,
+    ) -> (Self, oneshot::Receiver<SpeedOutcome>) {
+        let t = 1.0 / rate_hz;
+        let ctl: Box<dyn SpeedController> = match req.controller {
+            ControllerKind::Adrc => Box::new(Ladrc1::new(
+                req.adrc.omega_o,
+                req.adrc.omega_c,
+                req.adrc.b0.unwrap_or(b0),
+                t,
+                0.0,
+                v_max,
+            )),
+            ControllerKind::Pid => {
+                Box::new(Pid::new(req.pid.kp, req.pid.ki, req.pid.kd, t, 0.0, v_max))
+            }
+        };
+        let (tx, rx) = oneshot::channel();
+        (
+            Self {
+                step: req.step.clone(),
+                v_max,
+                current_limit,
+                period: Duration::from_secs_f64(t),
+                ctl,
+                start: None,
+                rec: Record::default(),
+                job,
+                done: Some(tx),
+            },
+            rx,
+        )
+    }
+}
+
+impl Program for SpeedTestProgram {
+    fn period(&self) -> Duration {
+        self.period
+    }
+
+    fn step(&mut self, at: Instant, s: &Sample) -> Option<f64> {
+        let start = *self.start.get_or_insert(at);
+        let t = at.duration_since(start).as_secs_f64();
+        let total = self.step.pre_s + self.step.hold_s;
+        if t >= total {
+            return None;
+        }
+        let r_rpm = if t < self.step.pre_s {
+            self.step.from_rpm
+        } else {
+            self.step.to_rpm
+        };
+        let omega = rpm_to_rad_s(s.speed_rpm);
+        let mut hi = self.v_max.min(s.voltage_v.max(0.0));
+        if let Some((k_e, r_a, i_max)) = self.current_limit {
+            hi = hi.min(k_e * omega.max(0.0) + r_a * i_max);
+        }
+        self.ctl.set_limits(0.0, hi);
+        let u = self.ctl.update(omega, rpm_to_rad_s(r_rpm));
+        let duty = if s.voltage_v > 1.0 {
+            (u / s.voltage_v).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let r = &mut self.rec;
+        r.t_s.push(t);
+        r.speed_rpm.push(s.speed_rpm);
+        r.ref_rpm.push(r_rpm);
+        r.duty.push(duty);
+        r.voltage_v.push(s.voltage_v);
+        r.disturbance.push(self.ctl.disturbance());
+        self.job.progress(t / total, "running");
+        Some(duty)
+    }
+
+    fn end(&mut self, end: ProgramEnd) {
+        if let Some(tx) = self.done.take() {
+            let _ = tx.send((std::mem::take(&mut self.rec), end));
+        }
+    }
+}
+
+fn decimate(v: &[f64], every: usize) -> Vec<f64> {
+    v.iter().step_by(every.max(1)).copied().collect()
+}
+
+/// The result JSON of a finished test (series decimated to ≤ 3000 points).
+pub fn result_json(req: &SpeedTestRequest, rec: &Record, target_hz: f64, b0: f64) -> Value {
+    let m = metrics(
+        &rec.t_s,
+        &rec.speed_rpm,
+        req.step.from_rpm,
+        req.step.to_rpm,
+        req.step.pre_s,
+    );
+    let (rate, jitter) = rate_and_jitter(&rec.t_s);
+    let every = rec.t_s.len().div_ceil(MAX_POINTS);
+    let gains = match req.controller {
+        ControllerKind::Adrc => json!({"controller": "adrc", "omega_o": req.adrc.omega_o,
+            "omega_c": req.adrc.omega_c, "b0": req.adrc.b0.unwrap_or(b0), "order": 1}),
+        ControllerKind::Pid => json!({"controller": "pid", "kp": req.pid.kp, "ki": req.pid.ki,
+            "kd": req.pid.kd}),
+    };
+    json!({
+        "t_s": decimate(&rec.t_s, every),
+        "speed_rpm": decimate(&rec.speed_rpm, every),
+        "ref_rpm": decimate(&rec.ref_rpm, every),
+        "duty": decimate(&rec.duty, every),
+        "voltage_v": decimate(&rec.voltage_v, every),
+        "disturbance": decimate(&rec.disturbance, every),
+        "disturbance_unit": "rad/s^2",
+        "metrics": m,
+        "rate_hz": rate,
+        "target_rate_hz": target_hz,
+        "jitter_ms": jitter,
+        "cycles": rec.t_s.len(),
+        "gains": gains,
+        "step": req.step,
+        "final_speed_rpm": rec.speed_rpm.last().copied(),
+        "peak_speed_rpm": rec.speed_rpm.iter().copied().fold(0.0, f64::max),
+        "b0_default": b0,
+    })
+}
+
+/// The full-rate CSV, units in the header.
+pub fn record_csv(rec: &Record) -> Vec<u8> {
+    let mut s = String::from("t_s,speed_rpm,ref_rpm,duty,voltage_v,disturbance_rad_per_s2\n");
+    for i in 0..rec.t_s.len() {
+        s.push_str(&format!(
+            "{},{},{},{},{},{}\n",
+            rec.t_s[i],
+            rec.speed_rpm[i],
+            rec.ref_rpm[i],
+            rec.duty[i],
+            rec.voltage_v[i],
+            rec.disturbance[i]
+        ));
+    }
+    s.into_bytes()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn metrics_of_a_first_order_step() {
+        // y = 1000 + 1000 (1 − e^{−t/τ}), τ = 0.1 s, step at 1 s.
+        let tau = 0.1;
+        let t: Vec<f64> = (0..3000).map(|i| i as f64 * 1e-3).collect();
+        let y: Vec<f64> = t
+            .iter()
+            .map(|&ti| {
+                let s = (ti - 1.0).max(0.0);
+                1000.0 + 1000.0 * (1.0 - (-s / tau).exp())
+            })
+            .collect();
+        let m = metrics(&t, &y, 1000.0, 2000.0, 1.0);
+        // Rise 10→90 %: τ ln 9; settling 2 %: τ ln 50; IAE = 1000 τ.
+        assert!((m.rise_time_s.expect("rise") - tau * 9f64.ln()).abs() < 2e-3);
+        assert!((m.settling_time_s.expect("settle") - tau * 50f64.ln()).abs() < 2e-3);
+        assert_eq!(m.overshoot_pct, 0.0);
+        assert!((m.iae_rpm_s - 100.0).abs() < 1.0, "{}", m.iae_rpm_s);
+    }
+
+    #[test]
+    fn overshoot_and_a_downward_step() {
+        let t = [0.0, 0.1, 0.2, 0.3, 0.4];
+        let y = [2000.0, 1500.0, 900.0, 1000.0, 1000.0];
+        let m = metrics(&t, &y, 2000.0, 1000.0, 0.0);
+        assert!((m.overshoot_pct - 10.0).abs() < 1e-9);
+        assert_eq!(m.settling_time_s, Some(0.3));
+    }
+
+    #[test]
+    fn never_settling_gives_none() {
+        let m = metrics(&[0.0, 1.0, 2.0], &[0.0, 10.0, 20.0], 0.0, 1000.0, 0.0);
+        assert_eq!(m.rise_time_s, None);
+        assert_eq!(m.settling_time_s, None);
+    }
+
+    #[test]
+    fn rate_and_jitter_of_regular_and_irregular_ticks() {
+        let t: Vec<f64> = (0..101).map(|i| i as f64 * 0.002).collect();
+        let (r, j) = rate_and_jitter(&t);
+        assert!((r - 500.0).abs() < 1e-6 && j < 1e-9);
+        let t2 = [0.0, 0.002, 0.005, 0.006, 0.008];
+        let (_, j2) = rate_and_jitter(&t2);
+        assert!(j2 > 0.5, "{j2}");
+    }
+
+    #[test]
+    fn requests_are_bounded_and_name_the_field() {
+        let ok = SpeedTestRequest::default();
+        assert!(ok.validate(12000.0).is_ok());
+        let long = SpeedTestRequest {
+            step: StepSpec {
+                hold_s: 40.0,
+                ..StepSpec::default()
+            },
+            ..SpeedTestRequest::default()
+        };
+        assert!(
+            long.validate(12000.0)
+                .expect_err("long")
+                .contains("step.hold_s")
+        );
+        let fast = SpeedTestRequest {
+            rate_hz: Some(5000.0),
+            ..SpeedTestRequest::default()
+        };
+        assert!(
+            fast.validate(12000.0)
+                .expect_err("fast")
+                .contains("rate_hz")
+        );
+    }
+}

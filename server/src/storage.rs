@@ -1,0 +1,310 @@
+//! Persistent storage in the data directory: one folder per run (`runs/<id>/run.json` with
+//! its metadata and result, plus its CSV files) and identified parameter files
+//! (`params/<id>.json`). Files are written to a temporary name and renamed, so a crash never
+//! leaves half a run.
+
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+/// A storage failure, naming the path.
+#[derive(Debug, thiserror::Error)]
+pub enum StorageError {
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// A stored JSON file is not what it should be.
+    #[error("{path}: not a thrustlab run file: {source}")]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: serde_json::Error,
+    },
+}
+
+/// The metadata of a stored run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunMeta {
+    /// Run id (the id of the job that made it).
+    pub id: String,
+    /// `sweep`, `speed_test` or `simulation`.
+    pub kind: String,
+    /// Creation time, RFC 3339 UTC.
+    pub created: String,
+    /// Human label.
+    pub label: String,
+    /// Propeller, for sweeps.
+    pub prop: Option<String>,
+    /// Final job status (`done`, `failed`, `cancelled`).
+    pub status: String,
+    /// Names of the downloadable files.
+    pub files: Vec<String>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct RunFile {
+    meta: RunMeta,
+    result: Value,
+}
+
+/// The data directory.
+#[derive(Debug, Clone)]
+pub struct Storage {
+    root: PathBuf,
+}
+
+/// Whether `id` is safe as a file name (letters, digits, `-`, `_`, `.` not leading).
+pub fn valid_id(id: &str) -> bool {
+    !id.is_empty()
+        && id.len() <= 128
+        && !id.starts_with('.')
+        && id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StorageError + '_ {
+    move |source| StorageError::Io {
+        path: path.to_owned(),
+        source,
+    }
+}
+
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StorageError> {
+    let tmp = path.with_extension("partial");
+    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io(path))
+}
+
+impl Storage {
+    /// Opens (creating) the data directory `root`.
+    pub fn open(root: impl Into<PathBuf>) -> Result<Self, StorageError> {
+        let root = root.into();
+        for sub in ["runs", "params"] {
+            let p = root.join(sub);
+            std::fs::create_dir_all(&p).map_err(io(&p))?;
+        }
+        Ok(Self { root })
+    }
+
+    /// The data directory.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    fn run_dir(&self, id: &str) -> Option<PathBuf> {
+        valid_id(id).then(|| self.root.join("runs").join(id))
+    }
+
+    /// Stores a run: its metadata, result and files (`name`, bytes). Replaces an older one.
+    pub fn save_run(
+        &self,
+        meta: &RunMeta,
+        result: &Value,
+        files: &[(String, Vec<u8>)],
+    ) -> Result<(), StorageError> {
+        let dir = self.run_dir(&meta.id).ok_or_else(|| StorageError::Io {
+            path: PathBuf::from(&meta.id),
+            source: std::io::Error::other("invalid run id"),
+        })?;
+        std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+        for (name, bytes) in files {
+            if valid_id(name) && name != "run.json" {
+                write_atomic(&dir.join(name), bytes)?;
+            }
+        }
+        let file = RunFile {
+            meta: meta.clone(),
+            result: result.clone(),
+        };
+        let path = dir.join("run.json");
+        let bytes = serde_json::to_vec_pretty(&file).map_err(|source| StorageError::Json {
+            path: path.clone(),
+            source,
+        })?;
+        write_atomic(&path, &bytes)
+    }
+
+    /// All stored runs, newest first. Unreadable entries are skipped (and reported on stderr)
+    /// so that one damaged folder does not hide the others.
+    pub fn list_runs(&self) -> Result<Vec<RunMeta>, StorageError> {
+        let dir = self.root.join("runs");
+        let mut out = Vec::new();
+        for entry in std::fs::read_dir(&dir).map_err(io(&dir))? {
+            let entry = entry.map_err(io(&dir))?;
+            let id = entry.file_name().to_string_lossy().into_owned();
+            match self.load_run(&id) {
+                Ok(Some((meta, _))) => out.push(meta),
+                Ok(None) => {}
+                Err(e) => eprintln!("thrustlab: skipping run: {e}"),
+            }
+        }
+        out.sort_by(|a, b| b.created.cmp(&a.created).then(b.id.cmp(&a.id)));
+        Ok(out)
+    }
+
+    /// One run's metadata and result, `None` if there is no such run.
+    pub fn load_run(&self, id: &str) -> Result<Option<(RunMeta, Value)>, StorageError> {
+        let Some(dir) = self.run_dir(id) else {
+            return Ok(None);
+        };
+        let path = dir.join("run.json");
+        let bytes = match std::fs::read(&path) {
+            Ok(b) => b,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(io(&path)(e)),
+        };
+        let f: RunFile =
+            serde_json::from_slice(&bytes).map_err(|source| StorageError::Json { path, source })?;
+        Ok(Some((f.meta, f.result)))
+    }
+
+    /// The bytes of file `name` of run `id`, if both exist and the file is listed.
+    pub fn run_file(&self, id: &str, name: &str) -> Result<Option<Vec<u8>>, StorageError> {
+        let Some((meta, result)) = self.load_run(id)? else {
+            return Ok(None);
+        };
+        if name == "run.json" {
+            let v = serde_json::json!({"meta": meta, "result": result});
+            return Ok(serde_json::to_vec_pretty(&v).ok());
+        }
+        if !meta.files.iter().any(|f| f == name) || !valid_id(name) {
+            return Ok(None);
+        }
+        let Some(dir) = self.run_dir(id) else {
+            return Ok(None);
+        };
+        let path = dir.join(name);
+        std::fs::read(&path).map(Some).map_err(io(&path))
+    }
+
+    /// Deletes run `id`; false if there was none.
+    pub fn delete_run(&self, id: &str) -> Result<bool, StorageError> {
+        let Some(dir) = self.run_dir(id) else {
+            return Ok(false);
+        };
+        if !dir.join("run.json").exists() {
+            return Ok(false);
+        }
+        std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
+        Ok(true)
+    }
+
+    /// Stores parameter file `id`.
+    pub fn save_params(&self, id: &str, params: &Value) -> Result<(), StorageError> {
+        let path = self.root.join("params").join(format!("{id}.json"));
+        let bytes = serde_json::to_vec_pretty(params).map_err(|source| StorageError::Json {
+            path: path.clone(),
+            source,
+        })?;
+        write_atomic(&path, &bytes)
+    }
+
+    /// Parameter file `id`, if any.
+    pub fn load_params(&self, id: &str) -> Result<Option<Value>, StorageError> {
+        if !valid_id(id) {
+            return Ok(None);
+        }
+        let path = self.root.join("params").join(format!("{id}.json"));
+        match std::fs::read(&path) {
+            Ok(b) => serde_json::from_slice(&b)
+                .map(Some)
+                .map_err(|source| StorageError::Json { path, source }),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(io(&path)(e)),
+        }
+    }
+}
+
+/// Now as RFC 3339 UTC with seconds, e.g. `2026-12-14T20:22:43Z`.
+pub fn rfc3339_now() -> String {
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    rfc3339(secs)
+}
+
+/// Unix seconds as RFC 3339 UTC.
+pub fn rfc3339(unix_s: u64) -> String {
+    let days = (unix_s / 86_400) as i64;
+    let rem = unix_s % 86_400;
+    let (y, m, d) = civil_from_days(days);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        (rem / 60) % 60,
+        rem % 60
+    )
+}
+
+/// Proleptic Gregorian date of a day count since 1970-01-01 (H. Hinnant's algorithm).
+fn civil_from_days(z: i64) -> (i64, u32, u32) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    (if m <= 2 { y + 1 } else { y }, m, d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn formats_known_instants() {
+        assert_eq!(rfc3339(0), "1970-01-01T00:00:00Z");
+        assert_eq!(rfc3339(951_782_400), "2000-02-29T00:00:00Z");
+        assert_eq!(rfc3339(1_797_279_763), "2026-12-14T20:22:43Z");
+    }
+
+    #[test]
+    fn ids_cannot_escape_the_data_directory() {
+        assert!(valid_id("sweep-20261214T202243-ab12"));
+        assert!(valid_id("steps.csv"));
+        assert!(!valid_id("../etc"));
+        assert!(!valid_id("a/b"));
+        assert!(!valid_id(".hidden"));
+        assert!(!valid_id(""));
+    }
+
+    #[test]
+    fn a_run_round_trips_and_is_deleted() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let s = Storage::open(dir.path()).expect("open");
+        let meta = RunMeta {
+            id: "r1".into(),
+            kind: "sweep".into(),
+            created: rfc3339_now(),
+            label: "test".into(),
+            prop: Some("15x8".into()),
+            status: "done".into(),
+            files: vec!["steps.csv".into()],
+        };
+        let result = serde_json::json!({"steps": []});
+        s.save_run(&meta, &result, &[("steps.csv".into(), b"duty\n".to_vec())])
+            .expect("save");
+        assert_eq!(s.list_runs().expect("list"), vec![meta.clone()]);
+        assert_eq!(s.load_run("r1").expect("load"), Some((meta, result)));
+        assert_eq!(
+            s.run_file("r1", "steps.csv").expect("file"),
+            Some(b"duty\n".to_vec())
+        );
+        assert_eq!(s.run_file("r1", "other.csv").expect("file"), None);
+        assert!(s.delete_run("r1").expect("delete"));
+        assert!(!s.delete_run("r1").expect("delete"));
+        assert!(s.list_runs().expect("list").is_empty());
+    }
+}

@@ -1,0 +1,137 @@
+//! Helpers shared by the API tests: an app on the virtual rig, one-shot requests with a
+//! session cookie, job polling, and a bare HTTP/1.1 client for real-socket tests.
+#![allow(dead_code, clippy::unwrap_used)]
+
+use std::time::{Duration, Instant};
+
+use axum::Router;
+use axum::body::Body;
+use axum::http::{Request, StatusCode};
+use http_body_util::BodyExt;
+use serde_json::Value;
+use thrustlab::AppState;
+use thrustlab::security::SecurityConfig;
+use tower::ServiceExt;
+
+/// Session ids of two browsers.
+pub const ALICE: &str = "alice-session-0001";
+pub const BOB: &str = "bob-session-00002";
+
+/// State on the virtual 15x8 rig, loopback:8080, data in `dir`.
+pub fn state(dir: &std::path::Path) -> AppState {
+    AppState::with_virtual_rig("15x8", dir, SecurityConfig::loopback(8080)).unwrap()
+}
+
+/// Waits until the virtual rig has answered once (arming needs a live link).
+pub async fn ready(state: &AppState) {
+    let t0 = Instant::now();
+    while !state.rig.status().link_ok {
+        assert!(t0.elapsed() < Duration::from_secs(5), "rig never answered");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
+/// A request with optional session cookie and JSON body.
+pub fn request(
+    method: &str,
+    uri: &str,
+    session: Option<&str>,
+    body: Option<&Value>,
+) -> Request<Body> {
+    let mut b = Request::builder().method(method).uri(uri);
+    if let Some(s) = session {
+        b = b.header("cookie", format!("thrustlab_session={s}"));
+    }
+    match body {
+        Some(v) => b
+            .header("content-type", "application/json")
+            .body(Body::from(v.to_string()))
+            .unwrap(),
+        None => b.body(Body::empty()).unwrap(),
+    }
+}
+
+/// Sends `req` through `app`; returns the status and the JSON body (`Null` if not JSON).
+pub async fn send(app: &Router, req: Request<Body>) -> (StatusCode, Value) {
+    let resp = app.clone().oneshot(req).await.unwrap();
+    let status = resp.status();
+    let bytes = resp.into_body().collect().await.unwrap().to_bytes();
+    (
+        status,
+        serde_json::from_slice(&bytes).unwrap_or(Value::Null),
+    )
+}
+
+/// `send(request(...))`.
+pub async fn call(
+    app: &Router,
+    method: &str,
+    uri: &str,
+    session: Option<&str>,
+    body: Option<Value>,
+) -> (StatusCode, Value) {
+    send(app, request(method, uri, session, body.as_ref())).await
+}
+
+/// Polls `GET {collection}/{id}` until the job has ended; returns the job JSON.
+pub async fn wait_job(app: &Router, collection: &str, id: &str, timeout: Duration) -> Value {
+    let t0 = Instant::now();
+    loop {
+        let (status, v) = call(app, "GET", &format!("{collection}/{id}"), Some(ALICE), None).await;
+        assert_eq!(status, StatusCode::OK, "{v}");
+        let s = v["status"].as_str().unwrap_or_default().to_owned();
+        if ["done", "failed", "cancelled"].contains(&s.as_str()) {
+            return v;
+        }
+        assert!(
+            t0.elapsed() < timeout,
+            "job {id} still {s} after {timeout:?}: {v}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// Arms the rig for `session`.
+pub async fn arm(app: &Router, session: &str) {
+    let (status, v) = call(
+        app,
+        "POST",
+        "/api/rig/arm",
+        Some(session),
+        Some(serde_json::json!({"confirm": true})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{v}");
+}
+
+/// A short sweep plan: 3 steps, 0.5 s each.
+pub fn short_sweep() -> Value {
+    serde_json::json!({"prop": "15x8", "plan": {"kind": "steps", "from": 0.3, "to": 0.7,
+        "count": 3, "settle_s": 0.35, "measure_s": 0.15}})
+}
+
+/// The virtual rig served on an ephemeral loopback port (Host checks use that port).
+pub async fn serve_virtual(dir: &std::path::Path) -> (AppState, Router, std::net::SocketAddr) {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let st =
+        AppState::with_virtual_rig("15x8", dir, SecurityConfig::loopback(addr.port())).unwrap();
+    ready(&st).await;
+    let app = thrustlab::app(st.clone());
+    let served = app.clone();
+    tokio::spawn(async move { axum::serve(listener, served).await.unwrap() });
+    (st, app, addr)
+}
+
+/// `GET path` over a real socket (HTTP/1.0, so the body is not chunked): status line,
+/// headers and body as text.
+pub async fn http_get(addr: std::net::SocketAddr, path: &str, host: Option<&str>) -> String {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let mut sock = tokio::net::TcpStream::connect(addr).await.unwrap();
+    let host = host.map_or_else(|| addr.to_string(), str::to_owned);
+    let req = format!("GET {path} HTTP/1.0\r\nHost: {host}\r\n\r\n");
+    sock.write_all(req.as_bytes()).await.unwrap();
+    let mut out = String::new();
+    sock.read_to_string(&mut out).await.unwrap();
+    out
+}

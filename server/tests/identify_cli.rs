@@ -1,0 +1,117 @@
+//! `thrustlab identify` end to end: real fixtures in, JSON report, parameter file and
+//! figures out; bad input gives a non-zero exit and an error naming file, line and column.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../identify/tests/fixtures")
+        .join(name)
+}
+
+fn thrustlab() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_thrustlab"))
+}
+
+#[test]
+fn json_report_params_and_plots_for_15x8_and_21x10() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let params = dir.path().join("params.json");
+    let plots = dir.path().join("plots");
+    let out = thrustlab()
+        .arg("identify")
+        .arg(fixture("tmotor-at4125-540kv-apc-15x8.csv"))
+        .arg(fixture("apc-per3/PER3_21x10W.dat"))
+        .args(["--json", "--rho", "1.225", "--max-rpm", "9000"])
+        .arg("--out")
+        .arg(&params)
+        .arg("--plot")
+        .arg(&plots)
+        .output()
+        .expect("run thrustlab");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    let p = &json["propellers"];
+    assert_eq!(p.as_array().expect("list").len(), 2);
+    let c_th = p[0]["propeller"]["c_th"]["value"].as_f64().expect("c_th");
+    assert!((c_th - 6.9225e-7).abs() / 6.9225e-7 < 1e-4, "{c_th}");
+    let ci = &p[0]["propeller"]["c_th"]["ci95"];
+    assert!(ci[0].as_f64().expect("lo") < c_th && c_th < ci[1].as_f64().expect("hi"));
+    assert!(
+        p[0]["diagnostics"]["thrust"]["patterned"]
+            .as_bool()
+            .expect("flag")
+    );
+    assert!(
+        p[0]["not_identifiable"]
+            .as_array()
+            .expect("list")
+            .iter()
+            .any(|n| n["parameter"] == "i_0")
+    );
+    assert!(
+        p[1]["propeller"]["dimensionless"]["ct"]["value"]
+            .as_f64()
+            .expect("C_T")
+            > 0.08
+    );
+
+    let saved = identify::params::Params::load(&params).expect("parameter file");
+    assert!((saved.c_th_n_per_rpm2 - 6.9225e-7).abs() / 6.9225e-7 < 1e-4);
+    assert!(
+        (saved.propeller.diameter_m - 0.381).abs() < 1e-9,
+        "diameter from the file name"
+    );
+    for f in [
+        "15x8-fit.svg",
+        "15x8-residuals.svg",
+        "21x10W-fit.svg",
+        "comparison.svg",
+    ] {
+        let svg = std::fs::read_to_string(plots.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert!(svg.contains("thrust (N)"), "{f}");
+    }
+}
+
+#[test]
+fn text_report_says_what_cannot_be_identified() {
+    let out = thrustlab()
+        .arg("identify")
+        .arg(fixture("tmotor-at4125-540kv-apc-15x8.csv"))
+        .output()
+        .expect("run thrustlab");
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("C_th = 6.922"), "{text}");
+    assert!(text.contains("r_a not identifiable"), "{text}");
+    assert!(text.contains("patterned"), "{text}");
+}
+
+#[test]
+fn bad_input_fails_with_file_line_and_column() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(&bad, "Motor Speed (RPM),Thrust (gf)\n1000,10\n2000,1e\n").expect("write");
+    let out = thrustlab()
+        .arg("identify")
+        .arg(&bad)
+        .output()
+        .expect("run thrustlab");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.csv:3") && err.contains("column 2") && err.contains("`1e`"),
+        "{err}"
+    );
+    let out = thrustlab()
+        .args(["identify", "--rho", "-1"])
+        .arg(&bad)
+        .output()
+        .expect("run thrustlab");
+    assert!(!out.status.success());
+}

@@ -1,0 +1,304 @@
+//! `thrustlab sweep` end to end: against `thrustlab virtual-rig` over pseudo-terminals (the
+//! summary matches the simulator's truth), and every way a run can end badly (the rig
+//! process dying, a limit, Ctrl-C, SIGKILL of the sweep itself, no arming) leaves readable
+//! files and the right exit code.
+
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn thrustlab() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_thrustlab"))
+}
+
+/// `thrustlab virtual-rig --json`: the child, its rig and esc pty paths, and its truth.
+fn virtual_rig(seed: u64) -> (Child, String, String, serde_json::Value) {
+    let mut child = thrustlab()
+        .args(["virtual-rig", "--prop", "15x8", "--json", "--seed"])
+        .arg(seed.to_string())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start thrustlab virtual-rig");
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().expect("stdout"))
+        .read_line(&mut line)
+        .expect("one JSON line");
+    let doc: serde_json::Value = serde_json::from_str(&line).expect("JSON");
+    let rig = doc["rig"].as_str().expect("rig path").to_owned();
+    let esc = doc["esc"].as_str().expect("esc path").to_owned();
+    (child, rig, esc, doc["truth"].clone())
+}
+
+/// A CSV as a header and rows of fields.
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(path).expect("csv");
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .expect("header")
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    let rows = lines
+        .map(|l| l.split(',').map(str::to_owned).collect())
+        .collect();
+    (header, rows)
+}
+
+fn column(header: &[String], name: &str) -> usize {
+    header
+        .iter()
+        .position(|h| h == name)
+        .unwrap_or_else(|| panic!("no column {name:?} in {header:?}"))
+}
+
+fn number(row: &[String], i: usize) -> f64 {
+    row[i]
+        .parse()
+        .unwrap_or_else(|_| panic!("field {i} {:?} of {row:?} is not a number", row[i]))
+}
+
+fn run_json(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("run.json")).expect("run.json")).expect("JSON")
+}
+
+/// Every complete raw line has all 16 fields, and every field but `Phase` is a number or
+/// empty. Returns the number of rows.
+fn assert_raw_readable(path: &Path) -> usize {
+    let text = std::fs::read_to_string(path).expect("raw.csv");
+    let complete = match text.rfind('\n') {
+        Some(i) => &text[..=i],
+        None => "",
+    };
+    let mut rows = 0;
+    for line in complete.lines().skip(1) {
+        let fields: Vec<&str> = line.split(',').collect();
+        assert_eq!(fields.len(), 16, "{line}");
+        for (i, f) in fields.iter().enumerate() {
+            if i != 2 && !f.is_empty() {
+                f.parse::<f64>()
+                    .unwrap_or_else(|_| panic!("field {i} of {line:?} is not a number"));
+            }
+        }
+        rows += 1;
+    }
+    rows
+}
+
+fn wait_until(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !f() {
+        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn lines_in(path: &Path) -> usize {
+    std::fs::read_to_string(path).map_or(0, |t| t.lines().count())
+}
+
+fn wait_output(child: Child) -> Output {
+    child.wait_with_output().expect("wait")
+}
+
+#[test]
+fn sweep_over_ptys_matches_the_truth() {
+    let (mut rig_child, rig, esc, truth) = virtual_rig(5);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("run");
+    let result = thrustlab()
+        .args(["sweep", "--prop", "15x8", "--arm", "--values", "0.25,0.45,0.65"])
+        .args(["--settle", "0.6", "--measure", "0.5"])
+        .arg("--rig")
+        .arg(format!("pty:{rig}"))
+        .arg("--esc")
+        .arg(format!("pty:{esc}"))
+        .arg("--out")
+        .arg(&out)
+        .stdin(Stdio::null())
+        .output()
+        .expect("run sweep");
+    let _ = rig_child.kill();
+    let _ = rig_child.wait();
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
+
+    let c_th = truth["c_th_n_per_rpm2"].as_f64().expect("c_th");
+    let sigma = truth["thrust_noise_n"].as_f64().expect("noise");
+    let drift = truth["thrust_drift_bound_n"].as_f64().expect("drift bound");
+    let creep = truth["creep_fraction"].as_f64().expect("creep");
+    let (header, rows) = read_csv(&out.join("summary.csv"));
+    assert_eq!(rows.len(), 3);
+    let (f_i, n_i, s_i) = (
+        column(&header, "Thrust (N)"),
+        column(&header, "Motor Optical Speed (RPM)"),
+        column(&header, "Samples"),
+    );
+    let d_i = column(&header, "ESC duty (%)");
+    for (row, duty) in rows.iter().zip([25.0, 45.0, 65.0]) {
+        assert!((number(row, d_i) - duty).abs() < 1e-9);
+        let (f, n, samples) = (number(row, f_i), number(row, n_i), number(row, s_i));
+        let expected = c_th * n * n;
+        let tol = 4.0 * sigma / samples.sqrt() + drift + creep * expected + 2e-3 * expected;
+        assert!(
+            (f - expected).abs() < tol,
+            "duty {duty} %: thrust {f} N against C_th n² = {expected} N at {n} r/min (tol {tol})"
+        );
+        assert!(samples > 300.0, "{samples} samples in 0.5 s at 1 kHz");
+    }
+    let meta = run_json(&out);
+    assert_eq!(meta["outcome"]["status"], "completed");
+    assert_eq!(meta["esc_info"]["firmware"], "6.05");
+    assert!(assert_raw_readable(&out.join("raw.csv")) > 1500);
+}
+
+#[test]
+fn killing_the_virtual_rig_mid_sweep_reports_link_lost() {
+    let (mut rig_child, rig, esc, _) = virtual_rig(6);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("run");
+    let sweep = thrustlab()
+        .args(["sweep", "--prop", "15x8", "--arm", "--from", "0.2", "--to", "0.5"])
+        .args(["--count", "6", "--settle", "0.4", "--measure", "0.4"])
+        .arg("--rig")
+        .arg(format!("pty:{rig}"))
+        .arg("--esc")
+        .arg(format!("pty:{esc}"))
+        .arg("--out")
+        .arg(&out)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start sweep");
+    let summary = out.join("summary.csv");
+    wait_until("the first step", Duration::from_secs(20), || lines_in(&summary) >= 2);
+    rig_child.kill().expect("kill the rig");
+    let _ = rig_child.wait();
+    let result = wait_output(sweep);
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(4), "{stderr}");
+    assert!(stderr.contains("link lost"), "{stderr}");
+    let meta = run_json(&out);
+    assert_eq!(meta["outcome"]["status"], "link_lost");
+    let steps = meta["steps_completed"].as_u64().expect("steps");
+    assert!((1..6).contains(&steps), "{steps}");
+    assert_eq!(lines_in(&summary) as u64, 1 + steps);
+    assert!(assert_raw_readable(&out.join("raw.csv")) > 400);
+}
+
+fn in_process_sweep(out: &Path, extra: &[&str]) -> Command {
+    let mut c = thrustlab();
+    c.args(["sweep", "--prop", "15x8"])
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    c
+}
+
+#[test]
+fn in_process_virtual_rig_by_default() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("run");
+    let result = in_process_sweep(
+        &out,
+        &["--arm", "--values", "0.3,0.5", "--settle", "0.3", "--measure", "0.3", "--up-down"],
+    )
+    .output()
+    .expect("run");
+    assert!(result.status.success(), "{}", String::from_utf8_lossy(&result.stderr));
+    let (header, rows) = read_csv(&out.join("summary.csv"));
+    let dir_i = column(&header, "Direction");
+    let dirs: Vec<&str> = rows.iter().map(|r| r[dir_i].as_str()).collect();
+    assert_eq!(dirs, ["up", "up", "down"]);
+    let meta = run_json(&out);
+    assert_eq!(meta["rig"], "virtual");
+    assert_eq!(meta["seed"], 1);
+    assert_eq!(meta["plan"]["up_down"], true);
+    assert!(meta["started"].as_str().expect("start").ends_with('Z'));
+}
+
+#[test]
+fn refuses_to_arm_without_a_terminal_or_flag() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("run");
+    let result = in_process_sweep(&out, &["--values", "0.3"]).output().expect("run");
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(!result.status.success());
+    assert!(stderr.contains("--arm"), "{stderr}");
+    assert!(!out.exists(), "nothing was run, nothing was written");
+}
+
+#[test]
+fn tight_current_limit_cuts_off_with_exit_code_2() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("run");
+    let result = in_process_sweep(
+        &out,
+        &["--arm", "--values", "0.3,0.6", "--settle", "0.3", "--measure", "0.3"],
+    )
+    .args(["--max-current", "8", "--slew", "0.25"])
+    .output()
+    .expect("run");
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("over current"), "{stderr}");
+    let meta = run_json(&out);
+    assert_eq!(meta["outcome"]["status"], "cut_off");
+    assert_eq!(meta["outcome"]["cutoff"]["reason"], "over_current");
+    assert_eq!(meta["outcome"]["cutoff"]["limit"], 8.0);
+    // The 0.3 step (≈ 3 A from the battery) completed; the 0.6 one (≈ 19 A) tripped.
+    assert_eq!(meta["steps_completed"], 1);
+}
+
+#[test]
+fn sigint_stops_the_motor_and_reports_aborted() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("run");
+    let child = in_process_sweep(
+        &out,
+        &["--arm", "--values", "0.3,0.3,0.3,0.3", "--settle", "0.5", "--measure", "0.5"],
+    )
+    .spawn()
+    .expect("start");
+    let raw = out.join("raw.csv");
+    wait_until("samples", Duration::from_secs(20), || lines_in(&raw) > 300);
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(status.success());
+    let result = wait_output(child);
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(3), "{stderr}");
+    assert!(stderr.contains("motor commanded to zero"), "{stderr}");
+    assert_eq!(run_json(&out)["outcome"]["status"], "aborted");
+}
+
+#[test]
+fn sigkill_of_the_sweep_leaves_a_readable_raw_csv() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("run");
+    let mut child = in_process_sweep(
+        &out,
+        &["--arm", "--values", "0.3,0.4,0.5", "--settle", "1", "--measure", "1"],
+    )
+    .spawn()
+    .expect("start");
+    let raw = out.join("raw.csv");
+    wait_until("samples", Duration::from_secs(20), || lines_in(&raw) > 700);
+    child.kill().expect("SIGKILL");
+    let _ = child.wait();
+    let rows = assert_raw_readable(&raw);
+    assert!(rows >= 700, "{rows} rows survived");
+    // The metadata was written at the start and says so.
+    assert_eq!(run_json(&out)["outcome"]["status"], "running");
+}

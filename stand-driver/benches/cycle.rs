@@ -1,0 +1,76 @@
+//! Closed-loop cycle rate: one SET_DUTY plus one GET_VALUES_SELECTIVE round trip to the
+//! virtual ESC over a pseudo-terminal, as a speed controller would run it.
+//!
+//! With 115200-baud pacing the wire bounds the rate: SET_DUTY is 10 bytes, the request 9,
+//! the reply (ERPM, v_in, duty, motor current) 23, so ≈ 42 bytes × 10 bits ≈ 3.6 ms, i.e.
+//! ≈ 280 cycles/s. Unpaced, the pty and the two event loops are the limit.
+//!
+//! `cargo bench -p stand-driver --bench cycle`: divan's throughput column is cycles/s.
+
+use divan::Bencher;
+use divan::counter::ItemsCount;
+use stand_driver::client::VescClient;
+use stand_driver::protocol::vesc::fields;
+use stand_driver::sim::{Pacing, VirtualRig, VirtualRigConfig};
+use stand_driver::transport::Address;
+
+fn main() {
+    divan::main();
+}
+
+const MASK: u32 = fields::AVG_MOTOR_CURRENT | fields::DUTY | fields::ERPM | fields::V_IN;
+
+struct Fixture {
+    rt: tokio::runtime::Runtime,
+    client: VescClient,
+    _rig: VirtualRig,
+}
+
+fn fixture(paced: bool) -> Fixture {
+    let mut cfg = VirtualRigConfig::preset("15x8", 1).expect("preset");
+    if paced {
+        cfg.pacing = Some(Pacing {
+            esc_baud: 115_200,
+            board_baud: 921_600,
+        });
+    }
+    let rig = VirtualRig::spawn(cfg).expect("virtual rig");
+    let path = rig.serve_esc_pty().expect("pty");
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let addr: Address = format!("pty:{}", path.display()).parse().expect("address");
+    let client = rt.block_on(async {
+        let link = addr.open().await.expect("open pty");
+        let mut c = VescClient::new(link);
+        // Warm up: the first exchange proves the link works.
+        c.get_values_selective(MASK).await.expect("first reply");
+        c
+    });
+    Fixture {
+        rt,
+        client,
+        _rig: rig,
+    }
+}
+
+#[divan::bench(args = [false, true], sample_count = 30, sample_size = 20)]
+fn set_duty_get_values_selective(bencher: Bencher, paced: bool) {
+    let mut f = fixture(paced);
+    let mut duty = 0.0;
+    bencher.counter(ItemsCount::new(1usize)).bench_local(|| {
+        // A small varying duty keeps the motor nearly still (it is a protocol benchmark).
+        duty = if duty > 0.0 { 0.0 } else { 0.02 };
+        f.rt.block_on(async {
+            f.client.set_duty(duty).await.expect("set duty");
+            f.client
+                .get_values_selective(MASK)
+                .await
+                .expect("values")
+        })
+    });
+    f.rt.block_on(async {
+        let _ = f.client.set_duty(0.0).await;
+    });
+}

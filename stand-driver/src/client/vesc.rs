@@ -1,0 +1,169 @@
+//! [`VescClient`]: the host side of the VESC protocol over a link.
+
+use std::time::Duration;
+
+use tokio::time::Instant;
+
+use super::ClientError;
+use crate::protocol::vesc::{
+    Command, FrameDecoder, FwVersion, Reply, Values, decode_reply, encode_command,
+};
+use crate::transport::Link;
+
+/// Default reply timeout. A full GET_VALUES round trip at 115200 baud takes ≈ 8 ms.
+const DEFAULT_TIMEOUT: Duration = Duration::from_millis(200);
+
+/// Diagnostics of a client.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct VescStats {
+    /// Frames received that were not the awaited reply, or did not parse.
+    pub skipped_frames: u64,
+    /// Bytes the framer rejected (noise, bad CRC).
+    pub rejected_bytes: u64,
+    /// Replies received and used.
+    pub replies: u64,
+    /// Commands sent.
+    pub commands: u64,
+}
+
+/// A VESC spoken to over a [`Link`].
+#[derive(Debug)]
+pub struct VescClient {
+    link: Link,
+    decoder: FrameDecoder,
+    read_buf: Vec<u8>,
+    out: Vec<u8>,
+    timeout: Duration,
+    stats: VescStats,
+}
+
+impl VescClient {
+    /// A client on `link` with the default 200 ms reply timeout.
+    pub fn new(link: Link) -> Self {
+        Self {
+            link,
+            decoder: FrameDecoder::new(),
+            read_buf: vec![0; 4096],
+            out: Vec::with_capacity(32),
+            timeout: DEFAULT_TIMEOUT,
+            stats: VescStats::default(),
+        }
+    }
+
+    /// Sets the reply timeout.
+    pub fn with_timeout(mut self, timeout: Duration) -> Self {
+        self.timeout = timeout;
+        self
+    }
+
+    /// The link's label.
+    pub fn label(&self) -> &str {
+        self.link.label()
+    }
+
+    /// Diagnostics so far.
+    pub fn stats(&self) -> VescStats {
+        VescStats {
+            rejected_bytes: self.decoder.rejected_bytes(),
+            ..self.stats
+        }
+    }
+
+    /// Sends one command (no reply awaited).
+    pub async fn send(&mut self, cmd: &Command) -> Result<(), ClientError> {
+        self.out.clear();
+        encode_command(cmd, &mut self.out);
+        self.link.send(&self.out).await?;
+        self.stats.commands += 1;
+        Ok(())
+    }
+
+    /// SET_DUTY (−1..1; armature voltage = duty × input voltage). Feeds the ESC's timeout.
+    pub async fn set_duty(&mut self, duty: f64) -> Result<(), ClientError> {
+        self.send(&Command::SetDuty(duty)).await
+    }
+
+    /// SET_CURRENT, A (0 releases the motor). Feeds the ESC's timeout.
+    pub async fn set_current(&mut self, amps: f64) -> Result<(), ClientError> {
+        self.send(&Command::SetCurrent(amps)).await
+    }
+
+    /// ALIVE: feeds the ESC's timeout without changing the set-point.
+    pub async fn alive(&mut self) -> Result<(), ClientError> {
+        self.send(&Command::Alive).await
+    }
+
+    /// GET_VALUES: every realtime value (the fields the firmware sends).
+    pub async fn get_values(&mut self) -> Result<Values, ClientError> {
+        self.request(&Command::GetValues, "GET_VALUES", |r| match r {
+            Reply::Values(v) => Some(v),
+            _ => None,
+        })
+        .await
+    }
+
+    /// GET_VALUES_SELECTIVE: the fields in `mask` (bits of
+    /// [`fields`](crate::protocol::vesc::fields)); returns the echoed mask and the values.
+    pub async fn get_values_selective(&mut self, mask: u32) -> Result<(u32, Values), ClientError> {
+        self.request(
+            &Command::GetValuesSelective { mask },
+            "GET_VALUES_SELECTIVE",
+            |r| match r {
+                Reply::ValuesSelective { mask, values } => Some((mask, values)),
+                _ => None,
+            },
+        )
+        .await
+    }
+
+    /// FW_VERSION.
+    pub async fn fw_version(&mut self) -> Result<FwVersion, ClientError> {
+        self.request(&Command::FwVersion, "FW_VERSION", |r| match r {
+            Reply::FwVersion(f) => Some(f),
+            _ => None,
+        })
+        .await
+    }
+
+    /// Sends `cmd` and waits for the first reply `pick` accepts; every other frame is
+    /// skipped and counted.
+    async fn request<T>(
+        &mut self,
+        cmd: &Command,
+        what: &'static str,
+        pick: impl Fn(Reply) -> Option<T>,
+    ) -> Result<T, ClientError> {
+        // Frames already buffered answer an earlier, abandoned request: stale.
+        while self.decoder.next_frame().is_some() {
+            self.stats.skipped_frames += 1;
+        }
+        self.send(cmd).await?;
+        let deadline = Instant::now() + self.timeout;
+        loop {
+            while let Some(payload) = self.decoder.next_frame() {
+                match decode_reply(payload).ok().and_then(&pick) {
+                    Some(v) => {
+                        self.stats.replies += 1;
+                        return Ok(v);
+                    }
+                    None => self.stats.skipped_frames += 1,
+                }
+            }
+            let read = tokio::time::timeout_at(deadline, self.link.read_some(&mut self.read_buf));
+            match read.await {
+                Ok(Ok(n)) => {
+                    let bytes = self.read_buf.get(..n).unwrap_or_default();
+                    self.decoder.push(bytes);
+                }
+                Ok(Err(e)) => return Err(e.into()),
+                Err(_) => {
+                    return Err(ClientError::Timeout {
+                        link: self.link.label().to_owned(),
+                        what,
+                        timeout_ms: self.timeout.as_millis() as u64,
+                    });
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,190 @@
+//! `run.json`: the metadata sidecar of a run.
+
+use serde::{Deserialize, Serialize};
+
+use crate::safety::{Cutoff, Limits};
+use crate::sweep::plan::SweepPlan;
+
+/// The propeller under test.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PropellerMeta {
+    /// Name, e.g. `15x8`.
+    pub name: String,
+    /// Diameter, m.
+    pub diameter_m: f64,
+    /// Pitch, m.
+    pub pitch_m: f64,
+}
+
+/// The motor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MotorMeta {
+    /// Name, e.g. `at4125-540kv`.
+    pub name: String,
+    /// Magnet pole pairs (mechanical r/min = ERPM / pole pairs).
+    pub pole_pairs: Option<u32>,
+}
+
+/// The ESC, as it identified itself.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct EscMeta {
+    /// `vesc`, `pwm` or `none`.
+    pub kind: String,
+    /// Hardware name from FW_VERSION.
+    pub hw_name: Option<String>,
+    /// Firmware `major.minor`.
+    pub firmware: Option<String>,
+    /// Rig board identification line (protocol, board, firmware).
+    pub rig_board: Option<String>,
+}
+
+/// The air during the run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AirMeta {
+    /// Air temperature, °C.
+    pub temperature_c: f64,
+    /// Air pressure, Pa.
+    pub pressure_pa: f64,
+    /// Density from the two (dry air, ideal gas), kg/m³.
+    pub density_kg_m3: f64,
+}
+
+impl AirMeta {
+    /// Air at this temperature and pressure, density from `identify::units::air_density`.
+    pub fn new(temperature_c: f64, pressure_pa: f64) -> Self {
+        Self {
+            temperature_c,
+            pressure_pa,
+            density_kg_m3: identify::units::air_density(pressure_pa, temperature_c),
+        }
+    }
+}
+
+impl Default for AirMeta {
+    /// 15 °C at 101 325 Pa (the standard atmosphere).
+    fn default() -> Self {
+        Self::new(15.0, 101_325.0)
+    }
+}
+
+/// How a run ended, as stored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+pub enum OutcomeMeta {
+    /// Still running (or killed before it could say otherwise).
+    Running,
+    /// Every step done.
+    Completed,
+    /// A limit tripped.
+    CutOff {
+        /// The cutoff.
+        cutoff: Cutoff,
+        /// It in words.
+        message: String,
+    },
+    /// Stopped by the operator or an error.
+    Aborted {
+        /// Why.
+        why: String,
+    },
+    /// A link was lost.
+    LinkLost {
+        /// Which link and what happened.
+        message: String,
+    },
+}
+
+/// The whole `run.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunMeta {
+    /// Run-file format version (1).
+    pub format_version: u32,
+    /// `thrustlab` (stand-driver) version that wrote the run.
+    pub software_version: String,
+    /// Start time, RFC 3339 UTC.
+    pub started: String,
+    /// End time, RFC 3339 UTC, once finished.
+    pub finished: Option<String>,
+    /// Rig address as given (`virtual`, `pty:/dev/pts/3`...).
+    pub rig: String,
+    /// ESC address as given.
+    pub esc: String,
+    /// Propeller.
+    pub propeller: PropellerMeta,
+    /// Motor.
+    pub motor: MotorMeta,
+    /// ESC and rig-board identification.
+    pub esc_info: EscMeta,
+    /// Air.
+    pub air: AirMeta,
+    /// The plan.
+    pub plan: SweepPlan,
+    /// The limits.
+    pub limits: Limits,
+    /// Seed of the virtual rig, if one was used.
+    pub seed: Option<u64>,
+    /// Steps completed.
+    pub steps_completed: usize,
+    /// Raw samples written.
+    pub samples: u64,
+    /// How the run ended.
+    pub outcome: OutcomeMeta,
+}
+
+/// `t` (since the Unix epoch) as RFC 3339 UTC with millisecond precision,
+/// e.g. `2026-12-14T20:22:43.123Z`.
+pub fn rfc3339_utc(t: std::time::SystemTime) -> String {
+    let d = t
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    let secs = d.as_secs();
+    let days = (secs / 86_400) as i64;
+    let rem = secs % 86_400;
+    let (y, m, day) = civil_from_days(days);
+    format!(
+        "{y:04}-{m:02}-{day:02}T{:02}:{:02}:{:02}.{:03}Z",
+        rem / 3600,
+        (rem / 60) % 60,
+        rem % 60,
+        d.subsec_millis()
+    )
+}
+
+/// Days since 1970-01-01 → proleptic Gregorian (year, month, day), by 400-year eras
+/// (146 097 days each) counted from 0000-03-01 so that leap days fall at the end.
+fn civil_from_days(days: i64) -> (i64, u32, u32) {
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let day_of_era = z.rem_euclid(146_097);
+    let year_of_era =
+        (day_of_era - day_of_era / 1460 + day_of_era / 36_524 - day_of_era / 146_096) / 365;
+    let day_of_year = day_of_era - (365 * year_of_era + year_of_era / 4 - year_of_era / 100);
+    let mp = (5 * day_of_year + 2) / 153;
+    let day = (day_of_year - (153 * mp + 2) / 5 + 1) as u32;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    let year = year_of_era + era * 400 + i64::from(month <= 2);
+    (year, month, day)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::{Duration, UNIX_EPOCH};
+
+    #[test]
+    fn rfc3339_known_instants() {
+        assert_eq!(rfc3339_utc(UNIX_EPOCH), "1970-01-01T00:00:00.000Z");
+        // 2000-02-29 (a leap day of a century leap year) 12:34:56.789 = 951827696.789
+        let t = UNIX_EPOCH + Duration::from_millis(951_827_696_789);
+        assert_eq!(rfc3339_utc(t), "2000-02-29T12:34:56.789Z");
+        // 2026-12-14T20:22:43Z = 1797279763
+        let t = UNIX_EPOCH + Duration::from_secs(1_797_279_763);
+        assert_eq!(rfc3339_utc(t), "2026-12-14T20:22:43.000Z");
+    }
+
+    #[test]
+    fn air_density_from_temperature_and_pressure() {
+        let a = AirMeta::default();
+        assert!((a.density_kg_m3 - 1.225).abs() < 1e-3);
+    }
+}

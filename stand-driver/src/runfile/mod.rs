@@ -1,0 +1,63 @@
+//! Run files: what a sweep leaves in its output directory, written as the sweep goes.
+//!
+//! # Format (version 1; headers are stable, importers match them by name)
+//!
+//! * `raw.csv`: one row per rig-board sample, comma separated, `.` decimal point, UTF-8,
+//!   first line the header. Columns, in order:
+//!   `Time (s)` (board time since the first sample of the run), `Step` (0-based step index),
+//!   `Phase` (`settle`, `measure`, `cooldown` or `stop`), the command column
+//!   `ESC duty (%)` (VESC) or `ESC signal (µs)` (PWM rig), `Thrust (N)`, `Torque (N·m)`,
+//!   `Voltage (V)`, `Current (A)` (battery side, from the rig board),
+//!   `Motor Electrical Speed (RPM)` (the ESC's electrical r/min, ERPM; mechanical =
+//!   ERPM / pole pairs), `Motor Optical Speed (RPM)` (mechanical r/min), `Electrical Power
+//!   (W)` (voltage × current), `Mechanical Power (W)` (torque × optical speed),
+//!   `Temperature (°C)`, `Vibration (m/s²)`, `Motor Current (A)` (the ESC's average motor
+//!   current) and `Motor Voltage (V)` (duty × the ESC's input voltage: the armature
+//!   voltage). ESC channels are the latest ESC reading (sample and hold); an empty field
+//!   means "not available" (e.g. no ESC on a PWM rig).
+//! * `summary.csv`: one row per completed step: `Step`, `Direction` (`up`/`down`),
+//!   `Repeat`, the command column, `Samples` (rig samples in the measure window),
+//!   `Time (s)` (window centre), then for every channel above from `Thrust (N)` on its mean
+//!   followed by `<name> std (<unit>)` (sample standard deviation over the window, e.g.
+//!   `Thrust std (N)`).
+//! * `run.json`: a [`RunMeta`] (propeller, motor, ESC firmware, air, plan, limits,
+//!   software version, start time, outcome), written when the run starts (outcome
+//!   `running`) and rewritten at the end.
+//!
+//! Lines are flushed at least every step and every [`FLUSH_EVERY`] samples, so a run
+//! killed at any moment leaves every complete line readable.
+
+mod meta;
+mod writer;
+
+pub(crate) use writer::Welford;
+
+pub use meta::{AirMeta, EscMeta, MotorMeta, OutcomeMeta, PropellerMeta, RunMeta, rfc3339_utc};
+pub use writer::{
+    CHANNELS, Channel, RAW_FILE, RUN_FILE, RawRow, RunWriter, SUMMARY_FILE, StepSummary,
+    command_header,
+};
+
+/// Raw rows between two forced flushes.
+pub const FLUSH_EVERY: usize = 100;
+
+/// Why a run file could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum RunFileError {
+    /// Creating or writing a file failed.
+    #[error("run file {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// Serialising the metadata failed.
+    #[error("run metadata {path}: {source}")]
+    Json {
+        /// The file.
+        path: String,
+        /// The serde error.
+        source: serde_json::Error,
+    },
+}

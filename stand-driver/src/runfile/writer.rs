@@ -1,0 +1,321 @@
+//! The CSV and JSON writers of a run directory.
+
+use std::fmt::Write as _;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use super::{FLUSH_EVERY, RunFileError, RunMeta};
+use crate::sweep::plan::{CommandUnit, Direction};
+
+/// Raw samples file name.
+pub const RAW_FILE: &str = "raw.csv";
+/// Per-step summary file name.
+pub const SUMMARY_FILE: &str = "summary.csv";
+/// Metadata file name.
+pub const RUN_FILE: &str = "run.json";
+
+/// One measured channel: its CSV name and unit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Channel {
+    /// Name as in the header, e.g. `Thrust`.
+    pub name: &'static str,
+    /// Unit, e.g. `N`.
+    pub unit: &'static str,
+}
+
+impl Channel {
+    /// `Thrust (N)`.
+    pub fn header(&self) -> String {
+        format!("{} ({})", self.name, self.unit)
+    }
+
+    /// `Thrust std (N)`.
+    pub fn std_header(&self) -> String {
+        format!("{} std ({})", self.name, self.unit)
+    }
+}
+
+/// The measured channels, in column order (indices into [`RawRow::channels`]).
+pub const CHANNELS: [Channel; 12] = [
+    Channel { name: "Thrust", unit: "N" },
+    Channel { name: "Torque", unit: "N·m" },
+    Channel { name: "Voltage", unit: "V" },
+    Channel { name: "Current", unit: "A" },
+    Channel { name: "Motor Electrical Speed", unit: "RPM" },
+    Channel { name: "Motor Optical Speed", unit: "RPM" },
+    Channel { name: "Electrical Power", unit: "W" },
+    Channel { name: "Mechanical Power", unit: "W" },
+    Channel { name: "Temperature", unit: "°C" },
+    Channel { name: "Vibration", unit: "m/s²" },
+    Channel { name: "Motor Current", unit: "A" },
+    Channel { name: "Motor Voltage", unit: "V" },
+];
+
+/// The command column's header for a unit: `ESC duty (%)` or `ESC signal (µs)`.
+pub fn command_header(unit: CommandUnit) -> &'static str {
+    match unit {
+        CommandUnit::Duty => "ESC duty (%)",
+        CommandUnit::ThrottleUs => "ESC signal (µs)",
+    }
+}
+
+/// A command in the plan's unit → the value of the command column (duty as %).
+fn command_column(unit: CommandUnit, command: f64) -> f64 {
+    match unit {
+        CommandUnit::Duty => command * 100.0,
+        CommandUnit::ThrottleUs => command,
+    }
+}
+
+/// One raw row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RawRow {
+    /// Time since the first sample, s.
+    pub t_s: f64,
+    /// Step index.
+    pub step: usize,
+    /// `settle`, `measure`, `cooldown` or `stop`.
+    pub phase: &'static str,
+    /// Command in the plan's unit (duty 0..1 or µs).
+    pub command: f64,
+    /// The [`CHANNELS`], `None` when not available.
+    pub channels: [Option<f64>; 12],
+}
+
+/// The summary of one step.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct StepSummary {
+    /// Step index.
+    pub step: usize,
+    /// Up or down.
+    pub direction: Direction,
+    /// Repeat number.
+    pub repeat: u32,
+    /// Representative command (plan unit).
+    pub command: f64,
+    /// Rig samples in the measure window.
+    pub samples: usize,
+    /// Window centre, s (raw-file time).
+    pub t_s: f64,
+    /// Mean per channel ([`CHANNELS`] order).
+    pub mean: [Option<f64>; 12],
+    /// Sample standard deviation per channel.
+    pub std: [Option<f64>; 12],
+}
+
+impl StepSummary {
+    /// Mean thrust, N.
+    pub fn thrust_n(&self) -> Option<f64> {
+        self.mean[0]
+    }
+    /// Mean optical speed, r/min.
+    pub fn speed_rpm(&self) -> Option<f64> {
+        self.mean[5]
+    }
+}
+
+/// Writes a run directory as the run goes (see the module docs of [`crate::runfile`]).
+#[derive(Debug)]
+pub struct RunWriter {
+    dir: PathBuf,
+    unit: CommandUnit,
+    raw: BufWriter<File>,
+    summary: BufWriter<File>,
+    unflushed: usize,
+    rows: u64,
+    line: String,
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunFileError + '_ {
+    move |source| RunFileError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+fn push_opt(line: &mut String, v: Option<f64>) {
+    line.push(',');
+    if let Some(v) = v
+        && v.is_finite()
+    {
+        let _ = write!(line, "{v}");
+    }
+}
+
+impl RunWriter {
+    /// Creates `dir` (and parents), the two CSVs with their headers (flushed), and
+    /// `run.json` from `meta`.
+    pub fn create(dir: &Path, unit: CommandUnit, meta: &RunMeta) -> Result<Self, RunFileError> {
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        let raw_path = dir.join(RAW_FILE);
+        let summary_path = dir.join(SUMMARY_FILE);
+        let mut raw = BufWriter::new(File::create(&raw_path).map_err(io_err(&raw_path))?);
+        let mut summary =
+            BufWriter::new(File::create(&summary_path).map_err(io_err(&summary_path))?);
+        let mut h = format!("Time (s),Step,Phase,{}", command_header(unit));
+        for c in CHANNELS {
+            h.push(',');
+            h.push_str(&c.header());
+        }
+        writeln!(raw, "{h}")
+            .and_then(|()| raw.flush())
+            .map_err(io_err(&raw_path))?;
+        let mut h = format!(
+            "Step,Direction,Repeat,{},Samples,Time (s)",
+            command_header(unit)
+        );
+        for c in CHANNELS {
+            h.push(',');
+            h.push_str(&c.header());
+            h.push(',');
+            h.push_str(&c.std_header());
+        }
+        writeln!(summary, "{h}")
+            .and_then(|()| summary.flush())
+            .map_err(io_err(&summary_path))?;
+        let w = Self {
+            dir: dir.to_path_buf(),
+            unit,
+            raw,
+            summary,
+            unflushed: 0,
+            rows: 0,
+            line: String::with_capacity(256),
+        };
+        w.write_meta(meta)?;
+        Ok(w)
+    }
+
+    /// The run directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Raw rows written so far.
+    pub fn rows(&self) -> u64 {
+        self.rows
+    }
+
+    /// Appends a raw row; flushes every [`FLUSH_EVERY`] rows.
+    pub fn raw(&mut self, row: &RawRow) -> Result<(), RunFileError> {
+        self.line.clear();
+        let _ = write!(
+            self.line,
+            "{:.6},{},{}",
+            row.t_s, row.step, row.phase
+        );
+        push_opt(&mut self.line, Some(command_column(self.unit, row.command)));
+        for v in row.channels {
+            push_opt(&mut self.line, v);
+        }
+        self.line.push('\n');
+        let path = self.dir.join(RAW_FILE);
+        self.raw
+            .write_all(self.line.as_bytes())
+            .map_err(io_err(&path))?;
+        self.rows += 1;
+        self.unflushed += 1;
+        if self.unflushed >= FLUSH_EVERY {
+            self.raw.flush().map_err(io_err(&path))?;
+            self.unflushed = 0;
+        }
+        Ok(())
+    }
+
+    /// Appends a step summary and flushes both CSVs.
+    pub fn summary(&mut self, s: &StepSummary) -> Result<(), RunFileError> {
+        self.line.clear();
+        let _ = write!(
+            self.line,
+            "{},{},{}",
+            s.step,
+            s.direction.as_str(),
+            s.repeat
+        );
+        push_opt(&mut self.line, Some(command_column(self.unit, s.command)));
+        let _ = write!(self.line, ",{}", s.samples);
+        push_opt(&mut self.line, Some(s.t_s));
+        for (m, sd) in s.mean.iter().zip(s.std.iter()) {
+            push_opt(&mut self.line, *m);
+            push_opt(&mut self.line, *sd);
+        }
+        self.line.push('\n');
+        let path = self.dir.join(SUMMARY_FILE);
+        self.summary
+            .write_all(self.line.as_bytes())
+            .and_then(|()| self.summary.flush())
+            .map_err(io_err(&path))?;
+        self.flush()
+    }
+
+    /// Flushes the raw CSV.
+    pub fn flush(&mut self) -> Result<(), RunFileError> {
+        let path = self.dir.join(RAW_FILE);
+        self.raw.flush().map_err(io_err(&path))?;
+        self.unflushed = 0;
+        Ok(())
+    }
+
+    /// (Re)writes `run.json` atomically (a temporary file renamed over it).
+    pub fn write_meta(&self, meta: &RunMeta) -> Result<(), RunFileError> {
+        let path = self.dir.join(RUN_FILE);
+        let tmp = self.dir.join(".run.json.tmp");
+        let text = serde_json::to_string_pretty(meta).map_err(|source| RunFileError::Json {
+            path: path.display().to_string(),
+            source,
+        })?;
+        std::fs::write(&tmp, text + "\n").map_err(io_err(&tmp))?;
+        std::fs::rename(&tmp, &path).map_err(io_err(&path))?;
+        Ok(())
+    }
+}
+
+/// Running mean and variance (Welford), for the per-step statistics.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Welford {
+    n: usize,
+    mean: f64,
+    m2: f64,
+}
+
+impl Welford {
+    pub(crate) fn push(&mut self, x: f64) {
+        if !x.is_finite() {
+            return;
+        }
+        self.n += 1;
+        let d = x - self.mean;
+        self.mean += d / self.n as f64;
+        self.m2 += d * (x - self.mean);
+    }
+
+    pub(crate) fn mean(&self) -> Option<f64> {
+        (self.n > 0).then_some(self.mean)
+    }
+
+    /// Sample standard deviation (n − 1); zero for a single sample.
+    pub(crate) fn std(&self) -> Option<f64> {
+        match self.n {
+            0 => None,
+            1 => Some(0.0),
+            n => Some((self.m2 / (n - 1) as f64).sqrt()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn welford_matches_two_pass() {
+        let xs = [1.0, 2.0, 4.0, 7.0, 11.0];
+        let mut w = Welford::default();
+        xs.iter().for_each(|&x| w.push(x));
+        let mean = xs.iter().sum::<f64>() / 5.0;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / 4.0;
+        assert!((w.mean().expect("n>0") - mean).abs() < 1e-12);
+        assert!((w.std().expect("n>0") - var.sqrt()).abs() < 1e-12);
+    }
+}

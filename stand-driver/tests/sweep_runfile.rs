@@ -1,0 +1,161 @@
+//! Run files: stable headers with units, flushed as the run goes, metadata rewritten.
+
+use stand_driver::runfile::{
+    AirMeta, EscMeta, FLUSH_EVERY, MotorMeta, OutcomeMeta, PropellerMeta, RAW_FILE, RUN_FILE,
+    RawRow, RunMeta, RunWriter, SUMMARY_FILE, StepSummary,
+};
+use stand_driver::safety::Limits;
+use stand_driver::sweep::plan::{CommandUnit, Direction, SweepPlan};
+
+fn meta() -> RunMeta {
+    RunMeta {
+        format_version: 1,
+        software_version: "test".into(),
+        started: "2026-12-14T20:00:00.000Z".into(),
+        finished: None,
+        rig: "virtual".into(),
+        esc: "virtual".into(),
+        propeller: PropellerMeta {
+            name: "15x8".into(),
+            diameter_m: 0.381,
+            pitch_m: 0.2032,
+        },
+        motor: MotorMeta {
+            name: "at4125-540kv".into(),
+            pole_pairs: Some(7),
+        },
+        esc_info: EscMeta::default(),
+        air: AirMeta::new(20.0, 100_000.0),
+        plan: SweepPlan::default(),
+        limits: Limits::default(),
+        seed: Some(3),
+        steps_completed: 0,
+        samples: 0,
+        outcome: OutcomeMeta::Running,
+    }
+}
+
+fn row(i: usize) -> RawRow {
+    RawRow {
+        t_s: i as f64 * 1e-3,
+        step: 0,
+        phase: "measure",
+        command: 0.25,
+        channels: [
+            Some(10.0),
+            Some(0.2),
+            Some(22.0),
+            Some(5.0),
+            None,
+            Some(5000.0),
+            Some(110.0),
+            Some(104.7),
+            Some(30.0),
+            Some(1.0),
+            Some(12.0),
+            Some(5.5),
+        ],
+    }
+}
+
+#[test]
+fn headers_are_the_documented_ones() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let _w = RunWriter::create(dir.path(), CommandUnit::Duty, &meta()).expect("create");
+    let raw = std::fs::read_to_string(dir.path().join(RAW_FILE)).expect("raw");
+    assert_eq!(
+        raw.lines().next(),
+        Some(
+            "Time (s),Step,Phase,ESC duty (%),Thrust (N),Torque (N·m),Voltage (V),Current (A),\
+Motor Electrical Speed (RPM),Motor Optical Speed (RPM),Electrical Power (W),Mechanical Power (W),\
+Temperature (°C),Vibration (m/s²),Motor Current (A),Motor Voltage (V)"
+        )
+    );
+    let summary = std::fs::read_to_string(dir.path().join(SUMMARY_FILE)).expect("summary");
+    let h: Vec<&str> = summary.lines().next().expect("header").split(',').collect();
+    assert_eq!(&h[..6], ["Step", "Direction", "Repeat", "ESC duty (%)", "Samples", "Time (s)"]);
+    assert_eq!(h[6], "Thrust (N)");
+    assert_eq!(h[7], "Thrust std (N)");
+    assert_eq!(h.last().copied(), Some("Motor Voltage std (V)"));
+    assert_eq!(h.len(), 6 + 24);
+
+    let dir2 = tempfile::tempdir().expect("tempdir");
+    let _w = RunWriter::create(dir2.path(), CommandUnit::ThrottleUs, &meta()).expect("create");
+    let raw = std::fs::read_to_string(dir2.path().join(RAW_FILE)).expect("raw");
+    assert!(raw.starts_with("Time (s),Step,Phase,ESC signal (µs),Thrust (N)"));
+}
+
+#[test]
+fn raw_rows_are_on_disk_every_hundred_samples_without_drop() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut w = RunWriter::create(dir.path(), CommandUnit::Duty, &meta()).expect("create");
+    for i in 0..FLUSH_EVERY {
+        w.raw(&row(i)).expect("write");
+    }
+    // The writer is still open (as if the process were killed now).
+    let raw = std::fs::read_to_string(dir.path().join(RAW_FILE)).expect("raw");
+    let lines: Vec<&str> = raw.lines().collect();
+    assert_eq!(lines.len(), 1 + FLUSH_EVERY, "all rows flushed");
+    let fields: Vec<&str> = lines[1].split(',').collect();
+    assert_eq!(fields.len(), 16);
+    assert_eq!(fields[3], "25", "duty as %");
+    assert_eq!(fields[8], "", "absent channel is empty");
+    assert_eq!(fields[4].parse::<f64>().expect("number"), 10.0);
+    assert!(raw.ends_with('\n'), "only complete lines");
+    std::mem::forget(w);
+}
+
+#[test]
+fn a_step_summary_flushes_both_files() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut w = RunWriter::create(dir.path(), CommandUnit::Duty, &meta()).expect("create");
+    for i in 0..7 {
+        w.raw(&row(i)).expect("write");
+    }
+    let mut mean = [None; 12];
+    let mut std = [None; 12];
+    mean[0] = Some(10.5);
+    std[0] = Some(0.05);
+    w.summary(&StepSummary {
+        step: 0,
+        direction: Direction::Down,
+        repeat: 1,
+        command: 0.5,
+        samples: 7,
+        t_s: 0.003,
+        mean,
+        std,
+    })
+    .expect("summary");
+    let raw = std::fs::read_to_string(dir.path().join(RAW_FILE)).expect("raw");
+    assert_eq!(raw.lines().count(), 8);
+    let s = std::fs::read_to_string(dir.path().join(SUMMARY_FILE)).expect("summary");
+    let line = s.lines().nth(1).expect("a row");
+    assert!(line.starts_with("0,down,1,50,7,0.003,10.5,0.05,"), "{line}");
+    std::mem::forget(w);
+}
+
+#[test]
+fn metadata_is_rewritten_with_the_outcome() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut m = meta();
+    let w = RunWriter::create(dir.path(), CommandUnit::Duty, &m).expect("create");
+    let first: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join(RUN_FILE)).expect("run.json"))
+            .expect("json");
+    assert_eq!(first["outcome"]["status"], "running");
+    assert_eq!(first["propeller"]["diameter_m"], 0.381);
+    let rho = first["air"]["density_kg_m3"].as_f64().expect("density");
+    assert!((rho - 100_000.0 / (287.058 * 293.15)).abs() < 1e-9);
+    assert_eq!(first["plan"]["kind"], "steps");
+    m.outcome = OutcomeMeta::Aborted { why: "interrupted".into() };
+    m.finished = Some("2026-12-14T20:01:00.000Z".into());
+    w.write_meta(&m).expect("rewrite");
+    let back: RunMeta =
+        serde_json::from_slice(&std::fs::read(dir.path().join(RUN_FILE)).expect("run.json"))
+            .expect("parses back as RunMeta");
+    assert_eq!(back.outcome, m.outcome);
+    assert_eq!(back.finished, m.finished);
+    assert_eq!(back.plan, m.plan);
+    assert!((back.air.density_kg_m3 - m.air.density_kg_m3).abs() < 1e-12);
+}

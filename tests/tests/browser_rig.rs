@@ -1,0 +1,126 @@
+//! Driving the virtual rig from the dashboard: the e-stop (button and keyboard) and a
+//! speed-loop step test started from the speed page.
+
+use std::time::Duration;
+
+use serde_json::json;
+use thrustlab_tests::{Browser, TestServer};
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn estop_button_and_esc_key_stop_the_motor_and_latch_a_cutoff() -> anyhow::Result<()> {
+    let Some(browser) = Browser::start().await? else {
+        return Ok(());
+    };
+    let server = TestServer::start().await?;
+    let result = async {
+        browser.open(&server.url("/rig")).await?;
+        browser.arm_via_dialog().await?;
+        browser
+            .api("POST", "/api/rig/duty", Some(json!({"duty": 0.3})))
+            .await?;
+        browser
+            .wait_js(
+                "return Number(document.getElementById('speed-value').textContent) > 500;",
+                Duration::from_secs(10),
+            )
+            .await?;
+
+        browser.click("#estop").await?;
+        browser
+            .wait_js(
+                "return document.getElementById('rig-status').textContent === 'CUT OFF';",
+                Duration::from_secs(5),
+            )
+            .await?;
+        let rig = browser.api_get("/api/rig").await?;
+        assert_eq!(rig["duty"].as_f64(), Some(0.0), "{rig}");
+        assert_eq!(rig["armed"], json!(false), "{rig}");
+        assert!(rig["cutoff"].is_object(), "cutoff latched: {rig}");
+        let banner_hidden = browser.find("#cutoff-banner").await?.attr("hidden").await?;
+        assert!(banner_hidden.is_none(), "the cut-off banner is shown");
+        browser.screenshot("rig-cut-off").await?;
+
+        // Clearing leaves it disarmed; Esc latches the cutoff again.
+        browser.click("#clear").await?;
+        browser
+            .wait_js(
+                "return document.getElementById('rig-status').textContent === 'disarmed';",
+                Duration::from_secs(5),
+            )
+            .await?;
+        browser.press('\u{e00c}').await?;
+        browser
+            .wait_js(
+                "return document.getElementById('rig-status').textContent === 'CUT OFF';",
+                Duration::from_secs(5),
+            )
+            .await?;
+        let rig = browser.api_get("/api/rig").await?;
+        assert!(rig["cutoff"].is_object(), "Esc latched a cutoff: {rig}");
+        assert!(browser.js_errors().await?.is_empty());
+        anyhow::Ok(())
+    }
+    .await;
+    browser.finish().await;
+    result
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_speed_step_test_runs_from_the_speed_page() -> anyhow::Result<()> {
+    let Some(browser) = Browser::start().await? else {
+        return Ok(());
+    };
+    let server = TestServer::start().await?;
+    let result = async {
+        browser.open(&server.url("/speed")).await?;
+        browser.arm_via_dialog().await?;
+        browser.select("#controller-kind", "adrc").await?;
+        browser.fill("#omega_o", "150").await?;
+        browser.fill("#omega_c", "30").await?;
+        browser.fill("#from_rpm", "2000").await?;
+        browser.fill("#to_rpm", "4000").await?;
+        browser.fill("#hold_s", "2").await?;
+        browser.click("#run-step").await?;
+
+        let points = browser
+            .wait_chart("speed-chart", Duration::from_secs(60))
+            .await?;
+        assert!(points > 100, "speed chart points: {points}");
+        let (_, reference) = browser.chart_last("speed-chart", "reference").await?;
+        assert_eq!(reference, 4000.0);
+        let (t_end, speed) = browser.chart_last("speed-chart", "speed").await?;
+        assert!(t_end > 2.0, "the plot covers the hold: {t_end} s");
+        assert!(
+            (speed - 4000.0).abs() < 0.03 * 4000.0,
+            "final plotted speed {speed} r/min, target 4000"
+        );
+        for id in ["#rise-time", "#settling-time", "#overshoot", "#iae"] {
+            let v: f64 = browser
+                .text(id)
+                .await?
+                .parse()
+                .map_err(|e| anyhow::anyhow!("{id} is not a number: {e}"))?;
+            assert!(v.is_finite() && v >= 0.0, "{id} = {v}");
+        }
+        let rise: f64 = browser.text("#rise-time").await?.parse()?;
+        assert!(rise > 0.0 && rise < 2.0, "rise time {rise} s");
+        browser.wait_chart("disturbance-chart", Duration::from_secs(1)).await?;
+        browser.screenshot("speed-step").await?;
+
+        // The gains go to the altitude page.
+        browser.click("#send-to-altitude").await?;
+        browser
+            .wait_js(
+                "return location.pathname === '/altitude' && document.getElementById('use-speed-loop').checked;",
+                Duration::from_secs(10),
+            )
+            .await?;
+        let omega_o = browser.find("#sl-omega_o").await?.prop("value").await?;
+        assert_eq!(omega_o.as_deref(), Some("150"));
+        assert!(browser.js_errors().await?.is_empty());
+        anyhow::Ok(())
+    }
+    .await;
+    browser.finish().await;
+    result
+}

@@ -1,0 +1,118 @@
+//! A short sweep recorded from the sweep page on the virtual rig, then fitted on the
+//! identify page (measured points against the model curve and its band), and listed on the
+//! runs page.
+
+use std::time::Duration;
+
+use thrustlab_tests::{Browser, TestServer};
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_sweep_from_the_sweep_page_is_fitted_on_the_identify_page() -> anyhow::Result<()> {
+    let Some(browser) = Browser::start().await? else {
+        return Ok(());
+    };
+    let server = TestServer::start().await?;
+    let result = async {
+        browser.open(&server.url("/sweep")).await?;
+        browser.arm_via_dialog().await?;
+        browser.select("#prop", "15x8").await?;
+        browser.fill("#from", "0.2").await?;
+        browser.fill("#to", "0.8").await?;
+        browser.fill("#count", "5").await?;
+        browser.fill("#settle_s", "0.5").await?;
+        browser.fill("#measure_s", "0.3").await?;
+        browser.click("#start-sweep").await?;
+
+        // Done: five step means (the live samples are replaced by them).
+        browser
+            .wait_js(
+                "return document.querySelectorAll('#sweep-results tbody tr').length === 5;",
+                Duration::from_secs(60),
+            )
+            .await?;
+        let points = browser
+            .wait_chart("sweep-chart", Duration::from_secs(2))
+            .await?;
+        assert_eq!(points, 5, "one plotted point per step");
+        let progress = browser
+            .client
+            .execute("return document.getElementById('sweep-progress').value;", vec![])
+            .await?;
+        assert_eq!(progress.as_f64(), Some(1.0), "progress bar full");
+        // Thrust grows with duty.
+        let thrusts = browser
+            .client
+            .execute(
+                "return window.__charts['sweep-chart'].points('mean thrust').map(p => p[1]);",
+                vec![],
+            )
+            .await?;
+        let thrusts: Vec<f64> = thrusts
+            .as_array()
+            .map(|a| a.iter().filter_map(serde_json::Value::as_f64).collect())
+            .unwrap_or_default();
+        assert!(
+            thrusts.windows(2).all(|w| w[1] > w[0]),
+            "thrust rises with duty: {thrusts:?}"
+        );
+        browser.screenshot("sweep-done").await?;
+
+        browser.open(&server.url("/identify")).await?;
+        browser
+            .wait_for("#run-list input.run-pick", Duration::from_secs(5))
+            .await?
+            .click()
+            .await?;
+        browser.click("#fit").await?;
+        let n = browser
+            .wait_chart("fit-chart-15x8", Duration::from_secs(20))
+            .await?;
+        assert!(n > 5, "points and model curve plotted: {n}");
+        let rows = browser
+            .client
+            .execute(
+                "return [...document.querySelectorAll('#param-table tbody tr')].map(r => r.textContent);",
+                vec![],
+            )
+            .await?;
+        let rows = rows.to_string();
+        assert!(rows.contains("c_th"), "c_th row: {rows}");
+        assert!(rows.contains("c_q"), "c_q row: {rows}");
+        let href = browser.find("#download-params").await?.attr("href").await?;
+        assert!(
+            href.as_deref().is_some_and(|h| h.starts_with("/api/params/")),
+            "download link {href:?}"
+        );
+        browser.screenshot("identify-fit").await?;
+
+        browser.open(&server.url("/runs")).await?;
+        browser
+            .wait_js(
+                "return [...document.querySelectorAll('#runs-table tbody tr')].some(r => r.textContent.includes('sweep'));",
+                Duration::from_secs(5),
+            )
+            .await?;
+        browser.screenshot("runs-with-sweep").await?;
+
+        // Deleting asks first, then removes the run on the server.
+        browser.click("#runs-table .delete-run").await?;
+        browser
+            .wait_for("#delete-dialog[open] #delete-confirm", Duration::from_secs(5))
+            .await?
+            .click()
+            .await?;
+        browser
+            .wait_js(
+                "return document.querySelector('#runs-table tbody').textContent.includes('No runs yet');",
+                Duration::from_secs(5),
+            )
+            .await?;
+        let runs = browser.api_get("/api/runs").await?;
+        assert_eq!(runs, serde_json::json!([]), "the run is gone");
+        assert!(browser.js_errors().await?.is_empty());
+        anyhow::Ok(())
+    }
+    .await;
+    browser.finish().await;
+    result
+}

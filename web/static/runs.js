@@ -1,0 +1,105 @@
+// Runs page: history of sweeps, speed tests and simulations; downloads; delete with confirmation.
+'use strict';
+(() => {
+  const { $, api } = TL;
+  let runs = [];
+  let pending = null;
+
+  const KIND = { sweep: 'sweep', speed_test: 'speed test', simulation: 'simulation' };
+
+  function link(href, text, download) {
+    const a = document.createElement('a');
+    a.href = href;
+    a.textContent = text;
+    if (download) a.setAttribute('download', '');
+    return a;
+  }
+
+  /** File names from a run's metadata (`files` as names or as objects with a name). */
+  function fileNames(meta) {
+    const files = (meta && (meta.files || (meta.metadata && meta.metadata.files))) || [];
+    return files.map((f) => (typeof f === 'string' ? f : f && f.name)).filter(Boolean);
+  }
+
+  async function fillFiles(run, td) {
+    try {
+      const meta = await api('GET', `/api/runs/${encodeURIComponent(run.id)}`);
+      const names = fileNames(meta);
+      td.replaceChildren(link(`/api/runs/${encodeURIComponent(run.id)}`, 'metadata (JSON)'));
+      for (const n of names) {
+        td.append(' · ', link(`/api/runs/${encodeURIComponent(run.id)}/files/${encodeURIComponent(n)}`, n, true));
+      }
+    } catch (e) {
+      td.textContent = e.message;
+      td.classList.add('error-text');
+    }
+  }
+
+  function render() {
+    const body = $('runs-table').tBodies[0];
+    body.replaceChildren();
+    const filter = $('kind-filter').value;
+    const shown = runs.filter((r) => !filter || r.kind === filter)
+      .sort((a, b) => String(b.created).localeCompare(String(a.created)));
+    if (shown.length === 0) {
+      const td = body.insertRow().insertCell();
+      td.colSpan = 6;
+      td.className = 'muted';
+      td.textContent = runs.length ? 'No run of this kind.' : 'No runs yet: sweeps, speed tests and simulations are saved here.';
+      return;
+    }
+    const highlight = decodeURIComponent(location.hash.replace(/^#run-/, ''));
+    for (const r of shown) {
+      const tr = body.insertRow();
+      tr.id = `run-${r.id}`;
+      if (r.id === highlight) tr.classList.add('highlight');
+      tr.insertCell().textContent = r.created ? new Date(r.created).toLocaleString() : '–';
+      tr.insertCell().textContent = KIND[r.kind] || r.kind;
+      tr.insertCell().textContent = r.label || '';
+      tr.insertCell().textContent = typeof r.prop === 'string' ? r.prop : r.prop == null ? '–' : JSON.stringify(r.prop);
+      const files = tr.insertCell();
+      files.textContent = '…';
+      fillFiles(r, files);
+      const del = document.createElement('button');
+      del.type = 'button';
+      del.className = 'btn btn-small btn-danger delete-run';
+      del.textContent = 'Delete…';
+      del.addEventListener('click', () => {
+        pending = r.id;
+        $('delete-id').textContent = r.id;
+        $('delete-dialog').showModal();
+      });
+      tr.insertCell().appendChild(del);
+    }
+  }
+
+  async function load() {
+    try {
+      runs = (await api('GET', '/api/runs')) || [];
+      TL.clearError();
+      render();
+    } catch (e) {
+      const body = $('runs-table').tBodies[0];
+      body.replaceChildren();
+      const td = body.insertRow().insertCell();
+      td.colSpan = 6;
+      TL.showError(e, td);
+    }
+  }
+
+  $('delete-confirm').addEventListener('click', async () => {
+    $('delete-dialog').close();
+    if (!pending) return;
+    const id = pending;
+    pending = null;
+    try {
+      await api('DELETE', `/api/runs/${encodeURIComponent(id)}`);
+      await load();
+    } catch (e) {
+      TL.showError(e);
+    }
+  });
+  $('kind-filter').addEventListener('change', render);
+  $('reload').addEventListener('click', load);
+  load();
+})();

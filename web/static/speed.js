@@ -1,0 +1,162 @@
+// Speed-loop page: ADRC/PID step tests (POST /api/speed-tests), response plots, metrics,
+// overlay of earlier tests, and "send to altitude" (gains handed over in sessionStorage).
+'use strict';
+(() => {
+  const { $, api, num, fmt } = TL;
+  const small = { height: 220 };
+  const speed = new TLChart.Chart('speed-chart', { title: 'Speed and reference', xLabel: 'time (s)', yLabel: 'speed (r/min)',
+    empty: 'run a step test' });
+  const duty = new TLChart.Chart('duty-chart', { ...small, title: 'Duty', xLabel: 'time (s)', yLabel: 'duty (%)', yZero: true });
+  const volt = new TLChart.Chart('voltage-chart', { ...small, title: 'Supply and armature voltage', xLabel: 'time (s)', yLabel: 'voltage (V)', yZero: true });
+  const dist = new TLChart.Chart('disturbance-chart', { ...small, title: 'Disturbance estimate f̂', xLabel: 'time (s)', yLabel: 'f̂ (rad/s²)' });
+  const history = [];
+  let current = null;
+
+  function showKind() {
+    const adrc = $('controller-kind').value === 'adrc';
+    $('adrc-fields').disabled = !adrc;
+    $('pid-fields').disabled = adrc;
+    $('adrc-fields').classList.toggle('inactive', !adrc);
+    $('pid-fields').classList.toggle('inactive', adrc);
+  }
+  $('controller-kind').addEventListener('change', showKind);
+  showKind();
+
+  /** An optional number field: null when empty (the server then uses the rig's default). */
+  function optNum(id) {
+    return $(id).value.trim() === '' ? null : num(id);
+  }
+
+  function request() {
+    const body = {
+      controller: $('controller-kind').value,
+      adrc: { omega_o: num('omega_o'), omega_c: num('omega_c'), b0: optNum('b0'), order: Number($('order').value) },
+      pid: { kp: num('kp'), ki: num('ki'), kd: num('kd') },
+      step: { from_rpm: num('from_rpm'), to_rpm: num('to_rpm'), hold_s: num('hold_s'), pre_s: num('pre_s') },
+    };
+    const rate = optNum('rate_hz');
+    if (rate !== null) body.rate_hz = rate;
+    return body;
+  }
+
+  function gainsText(test) {
+    const g = test.result.gains || test.request[test.request.controller] || {};
+    return Object.entries(g).filter(([, v]) => typeof v === 'number').map(([k, v]) => `${k}=${TL.sig(v, 3)}`).join(' ');
+  }
+
+  function drawSpeed() {
+    speed.clear();
+    for (const h of history) {
+      if (h === current || !h.shown) continue;
+      speed.addSeries(`test ${h.n}`, { dash: '5 4', width: 1.5, color: TLChart.PALETTE[1 + (h.n % 6)], label: `#${h.n} ${h.request.controller}` });
+      speed.setData(`test ${h.n}`, h.result.t_s, h.result.speed_rpm);
+    }
+    if (!current) return;
+    const r = current.result;
+    speed.addSeries('reference', { color: '#5c7080', dash: '7 5', label: 'reference' });
+    speed.setData('reference', r.t_s, r.ref_rpm);
+    speed.addSeries('speed', { color: '#0b63c5', width: 2.5, label: `speed #${current.n}` });
+    speed.setData('speed', r.t_s, r.speed_rpm);
+  }
+
+  function showResult(test) {
+    const r = test.result;
+    current = test;
+    drawSpeed();
+    duty.clear();
+    duty.addSeries('duty', { color: '#2b8a3e' });
+    duty.setData('duty', r.t_s, (r.duty || []).map((d) => d * 100));
+    volt.clear();
+    // The armature sees the duty times the supply (an ideal bridge).
+    const supply = r.voltage_v || [];
+    volt.addSeries('supply', { color: '#5c7080', dash: '5 4' });
+    volt.setData('supply', r.t_s, supply);
+    volt.addSeries('armature', { color: '#7048e8', label: 'armature (duty × supply)' });
+    volt.setData('armature', r.t_s, supply.map((v, i) => v * ((r.duty || [])[i] ?? NaN)));
+    dist.clear();
+    dist.addSeries('disturbance', { color: '#d9480f' });
+    dist.setData('disturbance', r.t_s, r.disturbance || []);
+    if (typeof r.b0_default === 'number') $('b0').placeholder = `rig default ${TL.sig(r.b0_default)}`;
+    const m = r.metrics || {};
+    $('rise-time').textContent = m.rise_time_s == null ? 'not reached' : fmt(m.rise_time_s, 3);
+    $('settling-time').textContent = m.settling_time_s == null ? 'not settled' : fmt(m.settling_time_s, 3);
+    $('overshoot').textContent = fmt(m.overshoot_pct, 1);
+    $('iae').textContent = fmt(m.iae_rpm_s, 1);
+    $('achieved-rate').textContent = fmt(r.rate_hz, 1);
+    $('jitter').textContent = fmt(r.jitter_ms, 3);
+    renderHistory();
+  }
+
+  function renderHistory() {
+    const body = $('history').tBodies[0];
+    body.replaceChildren();
+    for (const h of [...history].reverse()) {
+      const tr = body.insertRow();
+      const td = tr.insertCell();
+      const box = document.createElement('input');
+      box.type = 'checkbox';
+      box.checked = h === current || h.shown;
+      box.disabled = h === current;
+      box.setAttribute('aria-label', `overlay test ${h.n}`);
+      box.addEventListener('change', () => { h.shown = box.checked; drawSpeed(); });
+      td.appendChild(box);
+      const m = h.result.metrics || {};
+      const step = h.request.step;
+      for (const v of [`${h.n}`, h.request.controller, gainsText(h), `${fmt(step.from_rpm, 0)} → ${fmt(step.to_rpm, 0)}`,
+        fmt(m.rise_time_s, 3), fmt(m.overshoot_pct, 1), fmt(m.iae_rpm_s, 1)]) {
+        tr.insertCell().textContent = v;
+      }
+    }
+  }
+
+  $('speed-form').addEventListener('submit', async (e) => {
+    e.preventDefault();
+    let body;
+    try {
+      body = request();
+      if (!(body.step.hold_s > 0 && body.step.pre_s >= 0 && body.step.pre_s + body.step.hold_s <= 30)) {
+        throw new Error('spin-up + hold must be at most 30 s, with hold > 0');
+      }
+    } catch (err) {
+      TL.showError(err, 'speed-status');
+      return;
+    }
+    $('run-step').disabled = true;
+    $('speed-progress').value = 0;
+    try {
+      const started = await api('POST', '/api/speed-tests', body);
+      TL.clearError('speed-status');
+      const final = await TL.watchJob('/api/speed-tests', started.id, (j) => {
+        $('speed-progress').value = typeof j.progress === 'number' ? j.progress : 0;
+        TL.setText('speed-status', `test ${j.id}: ${j.status}${j.message ? ' – ' + j.message : ''}`);
+      });
+      if (final.status !== 'done' || !final.result) {
+        throw new Error(`speed test ${final.status}: ${final.message || 'no result'}`);
+      }
+      $('speed-progress').value = 1;
+      const test = { n: history.length + 1, request: body, result: final.result, shown: false };
+      history.push(test);
+      TL.setText('speed-status', `test #${test.n} done`);
+      showResult(test);
+    } catch (err) {
+      TL.showError(err, 'speed-status');
+    } finally {
+      $('run-step').disabled = false;
+    }
+  });
+
+  $('send-to-altitude').addEventListener('click', () => {
+    let gains;
+    try {
+      gains = { omega_o: num('omega_o'), omega_c: num('omega_c'), b0: optNum('b0') };
+      // The simulation needs b0: without one typed in, take the rig's default the last test used.
+      if (gains.b0 === null && current) gains.b0 = current.result.gains?.b0 ?? current.result.b0_default ?? null;
+    } catch (err) {
+      TL.showError(err, 'speed-status');
+      return;
+    }
+    const source = current && current.request.controller === 'adrc' ? `speed test #${current.n}` : 'the speed page';
+    sessionStorage.setItem('thrustlab.speed_loop', JSON.stringify({ ...gains, source }));
+    window.location.href = '/altitude';
+  });
+})();

@@ -1,0 +1,129 @@
+// Sweep page: plan editor, start/cancel, progress, live thrust-vs-duty plot, results table.
+'use strict';
+(() => {
+  const { $, api, num, fmt } = TL;
+  const chart = new TLChart.Chart('sweep-chart', { title: 'Thrust against duty', xLabel: 'duty (%)',
+    yLabel: 'thrust (N)', yZero: true, xRange: [0, 100], empty: 'start a sweep to see thrust against duty' });
+  let job = null;
+
+  function plan() {
+    return {
+      kind: $('kind').value,
+      from: num('from'),
+      to: num('to'),
+      count: Math.round(num('count')),
+      settle_s: num('settle_s'),
+      measure_s: num('measure_s'),
+    };
+  }
+
+  function summarize() {
+    try {
+      const p = plan();
+      const duration = p.count * (p.settle_s + p.measure_s);
+      const problems = [];
+      if (p.from < 0 || p.to > 1) problems.push('duty must lie in 0…1');
+      if (p.to < p.from) problems.push('"to" is below "from"');
+      if (p.count < 1 || p.count > 200) problems.push('steps must be 1…200');
+      $('plan-summary').textContent = problems.length
+        ? problems.join('; ')
+        : `${p.count} steps from ${fmt(p.from * 100, 0)} % to ${fmt(p.to * 100, 0)} % duty, about ${fmt(duration, 0)} s.`;
+      $('plan-summary').classList.toggle('error-text', problems.length > 0);
+    } catch (e) {
+      $('plan-summary').textContent = e.message;
+      $('plan-summary').classList.add('error-text');
+    }
+  }
+  $('sweep-form').addEventListener('input', summarize);
+  summarize();
+
+  TL.on('telemetry', (t) => {
+    if (job && typeof t.duty === 'number' && typeof t.thrust_n === 'number') {
+      chart.push('live', t.duty * 100, t.thrust_n);
+    }
+  });
+
+  function showJob(j) {
+    $('sweep-progress').value = typeof j.progress === 'number' ? j.progress : 0;
+    $('sweep-status').textContent = `sweep ${j.id}: ${j.status}${typeof j.progress === 'number' ? ` (${fmt(j.progress * 100, 0)} %)` : ''}${j.message ? ' – ' + j.message : ''}`;
+  }
+
+  function showResult(result) {
+    const steps = (result && result.steps) || [];
+    const duty = steps.map((s) => s.duty * 100);
+    chart.removeSeries('live');
+    chart.setBand('±1σ', duty, steps.map((s) => s.thrust_n - (s.thrust_std_n || 0)),
+      steps.map((s) => s.thrust_n + (s.thrust_std_n || 0)), { color: '#0b63c5' });
+    chart.addSeries('mean thrust', { kind: 'both', color: '#0b63c5' });
+    chart.setData('mean thrust', duty, steps.map((s) => s.thrust_n));
+    const body = $('sweep-results').tBodies[0];
+    body.replaceChildren();
+    for (const s of steps) {
+      const tr = document.createElement('tr');
+      for (const v of [fmt(s.duty * 100, 1), fmt(s.thrust_n, 3), fmt(s.thrust_std_n, 3), fmt(s.speed_rpm, 0),
+        fmt(s.torque_nm, 4), fmt(s.current_a, 2), fmt(s.voltage_v, 2)]) {
+        const td = document.createElement('td');
+        td.textContent = v;
+        tr.appendChild(td);
+      }
+      body.appendChild(tr);
+    }
+    const link = $('sweep-run-link');
+    link.replaceChildren();
+    if (result && result.run_id) {
+      const a = document.createElement('a');
+      a.href = `/runs#run-${encodeURIComponent(result.run_id)}`;
+      a.textContent = `run ${result.run_id}`;
+      link.append(`Outcome: ${result.outcome || 'done'}. Saved as `, a, '.');
+    }
+  }
+
+  $('sweep-form').addEventListener('submit', async (e) => {
+    e.preventDefault();
+    let body;
+    try {
+      body = { prop: $('prop').value, plan: plan() };
+    } catch (err) {
+      TL.showError(err, 'sweep-status');
+      return;
+    }
+    chart.clear();
+    chart.addSeries('live', { kind: 'points', color: '#9aa9b8', radius: 2, label: 'live samples' });
+    $('sweep-results').tBodies[0].replaceChildren();
+    $('sweep-run-link').replaceChildren();
+    $('start-sweep').disabled = true;
+    try {
+      const started = await api('POST', '/api/sweeps', body);
+      TL.clearError('sweep-status');
+      job = started.id;
+      $('cancel-sweep').disabled = false;
+      showJob({ ...started, progress: 0 });
+      const final = await TL.watchJob('/api/sweeps', job, showJob);
+      showJob(final);
+      if (final.status === 'done') showResult(final.result);
+      else if (final.result) showResult(final.result);
+      if (final.status === 'failed') TL.showError(new Error(`sweep failed: ${final.message || (final.result && final.result.outcome) || 'see the server log'}`), 'sweep-status');
+    } catch (err) {
+      TL.showError(err, 'sweep-status');
+    } finally {
+      job = null;
+      $('start-sweep').disabled = false;
+      $('cancel-sweep').disabled = true;
+    }
+  });
+
+  $('cancel-sweep').addEventListener('click', async () => {
+    if (!job) return;
+    try {
+      await api('DELETE', `/api/sweeps/${encodeURIComponent(job)}`);
+    } catch (err) {
+      TL.showError(err, 'sweep-status');
+    }
+  });
+})();
+
+// Preselect the propeller the rig reports as mounted.
+TL.api('GET', '/api/rig').then((rig) => {
+  const sel = document.getElementById('prop');
+  if (rig && typeof rig.prop === 'string' && [...sel.options].some((o) => o.value === rig.prop)) sel.value = rig.prop;
+}, () => {});
