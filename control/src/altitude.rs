@@ -62,7 +62,7 @@ pub struct NominalModel {
     pub max_total_thrust_n: f64,
     /// Battery voltage, V (the inner loop's upper limit).
     pub battery_v: f64,
-    /// Hover speed, rad/s, and hover voltage, V (to start the loops trimmed).
+    /// Hover speed, rad/s (to start the loops trimmed).
     pub hover_omega: f64,
     /// Hover armature voltage, V.
     pub hover_voltage: f64,

@@ -19,9 +19,13 @@ use crate::plant::VehicleParams;
 use crate::scenario::{Metrics, RunSetup, Scenario, simulate};
 
 /// Names of the vehicle parameters a [`Perturbation`] can vary.
-pub const PARAMETER_NAMES: [&str; 10] = [
+/// `k_t_rotor`/`k_q_rotor` draw one factor per rotor (each propeller differs); the others
+/// one factor per run.
+pub const PARAMETER_NAMES: [&str; 12] = [
     "k_t",
     "k_q",
+    "k_t_rotor",
+    "k_q_rotor",
     "mass",
     "drag_area",
     "k_axial",
@@ -139,7 +143,8 @@ pub struct MonteCarloResult {
     pub runs: usize,
     /// Master seed.
     pub seed: u64,
-    /// Each run's factors, by run index, in the order of the spec's perturbations.
+    /// Each run's factors, by run index, in the order of the spec's perturbations (one per
+    /// rotor for the per-rotor parameters).
     pub factors: Vec<Vec<f64>>,
     /// One summary per controller.
     pub controllers: Vec<ControllerSummary>,
@@ -207,9 +212,26 @@ fn run_inputs(
     let mut v = nominal.clone();
     let mut factors = Vec::with_capacity(spec.perturbations.len());
     for p in &spec.perturbations {
-        let f = draw(p.dist, &mut rng)?;
-        scale_parameter(&mut v, &p.param, f)?;
-        factors.push(f);
+        let slot = match p.param.as_str() {
+            "k_t_rotor" => Some(0),
+            "k_q_rotor" => Some(1),
+            _ => None,
+        };
+        match slot {
+            Some(j) => {
+                v.rotor_scale.resize(v.rotors, [1.0, 1.0]);
+                for r in 0..v.rotors {
+                    let f = draw(p.dist, &mut rng)?;
+                    v.rotor_scale[r][j] *= f;
+                    factors.push(f);
+                }
+            }
+            None => {
+                let f = draw(p.dist, &mut rng)?;
+                scale_parameter(&mut v, &p.param, f)?;
+                factors.push(f);
+            }
+        }
     }
     Ok((v, factors, rng.random()))
 }

@@ -185,3 +185,32 @@ fn invalid_parameters_are_refused() {
     assert!(Ladrc2::new(p).is_err());
     assert!(Ladrc2::new(params(0.0, 1.0)).is_err());
 }
+
+#[test]
+fn reference_shaping_softens_the_control_effort() {
+    use control::adrc::ReferenceShaping;
+    let peak_u = |reference: ReferenceShaping| {
+        let opts = AdrcOptions {
+            reference,
+            ..AdrcOptions::default()
+        };
+        let mut c = Ladrc2::with_options(params(1.0, 1e9), opts).expect("valid");
+        c.reset(0.0);
+        let (mut y, mut v, mut peak) = (0.0, 0.0, 0.0f64);
+        for _ in 0..15000 {
+            let u = c.update(y, 1.0);
+            peak = peak.max(u.abs());
+            y += T * v + 0.5 * T * T * u;
+            v += T * u;
+        }
+        (peak, y)
+    };
+    let (raw, y_raw) = peak_u(ReferenceShaping::None);
+    let (pre, y_pre) = peak_u(ReferenceShaping::Prefilter { omega: 1.0 });
+    let (td, y_td) = peak_u(ReferenceShaping::TrackingDifferentiator { r: 0.5, h0: T });
+    assert_eq!(raw, 4.0); // k_p · 1 on the first sample
+    assert!(pre < 0.5 * raw && td < 0.5 * raw, "{raw} {pre} {td}");
+    for y in [y_raw, y_pre, y_td] {
+        assert!((y - 1.0).abs() < 1e-3, "{y}");
+    }
+}

@@ -126,3 +126,24 @@ fn monte_carlo_plus_minus_20_percent_converges_in_every_run() {
     assert_eq!(again.factors[..], r.factors[..3]);
     assert_eq!(again.controllers[0].runs[..], adrc.runs[..3]);
 }
+
+#[test]
+fn monte_carlo_with_each_propeller_different_still_converges() {
+    use control::monte_carlo::{FactorDist, MonteCarloSpec, Perturbation, run_monte_carlo};
+    let s = Scenario::preset("case2").expect("preset");
+    let mut spec = MonteCarloSpec::paper(12, 9);
+    spec.perturbations = vec![Perturbation {
+        param: "k_t_rotor".into(),
+        dist: FactorDist::Uniform { rel: 0.2 },
+    }];
+    let r = run_monte_carlo(&s, &spec, &[ControllerKind::Adrc], None, &|_, _| {}).expect("runs");
+    // One factor per rotor, and the rotors really differ.
+    assert!(r.factors.iter().all(|f| f.len() == 4));
+    assert!(
+        r.factors[0]
+            .iter()
+            .any(|&f| (f - r.factors[0][0]).abs() > 1e-3)
+    );
+    assert_eq!(r.controllers[0].converged_fraction, 1.0);
+    assert!(r.controllers[0].max_abs_error_m.worst < 1.0);
+}

@@ -12,6 +12,15 @@
 //! * [`fit`]: least squares with uncertainty (propeller constants, motor constants),
 //!   residual diagnostics and comparisons.
 //! * [`stats`]: Student t, F, χ² and normal distributions for intervals and tests.
+//! * [`import`]: thrustlab run files, RCbenchmark/Tyto logs, tidy CSV tables, APC PER3,
+//!   UIUC static files and dynamometer grids, detected from their content.
+//! * [`report`]: the typed, serialisable identification report and its text rendering.
+//! * [`plot`]: SVG figures (fit with its 95 % band, residuals, two propellers side by side).
+//! * [`params`]: the `params.json` file that `control` and the server read.
+//!
+//! Identification refuses what the data cannot support (e.g. `R_a` without motor-side
+//! voltage) with a typed reason, [`fit::motor_fit::NotIdentifiable`], instead of printing a
+//! number.
 //!
 //! Units inside the crate: N, N·m, V, A, Ω, H, kg·m², rad/s. The thrust constant is stored
 //! as `k_t` in N/(rad/s)²; the paper's `C_th` in N/(r/min)² is available through

@@ -121,8 +121,7 @@ impl MotorParams {
     /// `load` (N·m, opposing positive rotation).
     pub fn derivative(&self, s: MotorState, u_a: f64, load: f64) -> (f64, f64) {
         let di = (u_a - self.r_a * s.current - self.k_e * s.omega) / self.l_a;
-        let dw =
-            (self.k_t * s.current - self.b * s.omega - self.friction(s.omega) - load) / self.j;
+        let dw = (self.k_t * s.current - self.b * s.omega - self.friction(s.omega) - load) / self.j;
         (di, dw)
     }
 
@@ -261,7 +260,11 @@ mod tests {
         let s = run(1e-4, 0.5);
         let n = rad_s_to_rpm(s.omega);
         assert!((n - 2696.676283).abs() / 2696.676283 < 1e-6, "n = {n}");
-        assert!((s.current - 160.948563).abs() / 160.948563 < 1e-5, "I = {}", s.current);
+        assert!(
+            (s.current - 160.948563).abs() / 160.948563 < 1e-5,
+            "I = {}",
+            s.current
+        );
         let s = run(1e-3, 0.5);
         let n = rad_s_to_rpm(s.omega);
         assert!((n - 2696.676283).abs() / 2696.676283 < 1e-4, "n = {n}");
@@ -280,7 +283,9 @@ mod tests {
     #[test]
     fn settles_at_the_steady_state() {
         let p = MotorParams::preset("at4125-540kv").expect("preset");
-        let k_q = crate::propeller::Propeller::preset("15x8").expect("preset").k_q;
+        let k_q = crate::propeller::Propeller::preset("15x8")
+            .expect("preset")
+            .k_q;
         let m = DiscreteMotor::new(p.clone(), 1e-3);
         let mut s = MotorState::default();
         for _ in 0..5000 {

@@ -21,7 +21,7 @@ use crate::propeller::Propeller;
 #[derive(Debug, thiserror::Error)]
 pub enum ParamsError {
     /// I/O error.
-    #[error("{file}: {source}")]
+    #[error("{}: {source}", file.display())]
     Io {
         /// The file.
         file: PathBuf,
@@ -29,7 +29,7 @@ pub enum ParamsError {
         source: std::io::Error,
     },
     /// Invalid content.
-    #[error("{file}: not a thrustlab parameter file: {source}")]
+    #[error("{}: not a thrustlab parameter file: {source}", file.display())]
     Json {
         /// The file.
         file: PathBuf,
@@ -37,7 +37,7 @@ pub enum ParamsError {
         source: serde_json::Error,
     },
     /// Physically impossible values.
-    #[error("{file}: {message}")]
+    #[error("{}: {message}", file.display())]
     Invalid {
         /// The file.
         file: PathBuf,

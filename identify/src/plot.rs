@@ -60,6 +60,7 @@ where
         .configure_mesh()
         .x_desc("speed (r/min)")
         .y_desc("thrust (N)")
+        .x_label_formatter(&|v| format!("{v:.0}"))
         .draw()
         .map_err(|e| e.to_string())?;
     let grid: Vec<f64> = (0..=100).map(|i| n_max * i as f64 / 100.0).collect();
@@ -136,6 +137,7 @@ pub fn residual_figure(path: &Path, name: &str, fit: &OriginFit) -> Result<(), P
         .configure_mesh()
         .x_desc("speed (r/min)")
         .y_desc("residual thrust (N)")
+        .x_label_formatter(&|v| format!("{v:.0}"))
         .draw()
         .map_err(|x| e(x.to_string()))?;
     chart

@@ -179,7 +179,7 @@ pub fn t_two_sided_p(t: f64, dof: f64) -> f64 {
 /// Solved by bisection on the tail probability (monotone, robust for every dof ≥ 1 and
 /// p down to 1e-12), then polished with two Newton steps.
 pub fn t_quantile(p: f64, dof: f64) -> f64 {
-    if !(0.0..=1.0).contains(&p) || p == 0.0 || p == 1.0 || dof <= 0.0 {
+    if !(p > 0.0 && p < 1.0) || dof <= 0.0 {
         return f64::NAN;
     }
     if p < 0.5 {

@@ -71,7 +71,6 @@ fn propeller_constants_fall_inside_the_95_percent_interval_in_at_least_90_percen
         cover_t += usize::from(fit.thrust.k.covers(prop.k_t));
         cover_q += usize::from(fit.torque.expect("torque").k.covers(prop.k_q));
     }
-    eprintln!("DBG {cover_t} {cover_q}");
     assert!(cover_t >= 180, "thrust coverage {cover_t}/200");
     assert!(cover_q >= 180, "torque coverage {cover_q}/200");
     assert!(

@@ -152,8 +152,8 @@ impl AppState {
         }
         let storage = storage::Storage::open(data)?;
         let seed = rand::random::<u64>();
-        let (stand, truth) = rig::stand_link::LinkedStand::virtual_rig(prop, seed)
-            .map_err(SetupError::Rig)?;
+        let (stand, truth) =
+            rig::stand_link::LinkedStand::virtual_rig(prop, seed).map_err(SetupError::Rig)?;
         let info = RigInfo::from_truth(&truth, prop);
         let rig = rig::RigHandle::spawn(Box::new(stand), rig::Limits::for_prop(prop));
         Ok(Self::new(rig, info, storage, security))

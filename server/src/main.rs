@@ -17,7 +17,7 @@ enum Command {
     /// Serve the dashboard (built-in virtual rig unless --rig/--esc are given).
     Serve(cli::serve::Args),
     /// Run an automated propeller sweep and write run files.
-    Sweep(cli::sweep::Args),
+    Sweep(Box<cli::sweep::Args>),
     /// Expose the virtual rig and ESC on pseudo-terminals.
     VirtualRig(cli::virtual_rig::Args),
     /// Fit propeller and motor constants from run files and logs.
@@ -30,7 +30,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Serve(a) => cli::serve::run(a),
-        Command::Sweep(a) => cli::sweep::run(a),
+        Command::Sweep(a) => cli::sweep::run(*a),
         Command::VirtualRig(a) => cli::virtual_rig::run(a),
         Command::Identify(a) => cli::identify::run(a),
         Command::Sim(a) => cli::sim::run(a),

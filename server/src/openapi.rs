@@ -116,6 +116,25 @@ pub fn document() -> Value {
         "get": op("Speed-test status and result (series, metrics, rate_hz, jitter_ms)", None, "200"),
         "delete": op("Cancel (motor to zero)", None, "200")}),
     );
+    let sim = json!({"type": "object", "additionalProperties": false, "properties": {
+        "scenario": {"enum": ["case1", "case2", "flight-test"]},
+        "controller": {"enum": ["both", "adrc", "pid"]},
+        "speed_loop": {"type": "object", "properties": {"omega_o": num("rad/s"),
+            "omega_c": num("rad/s"), "b0": num("(rad/s²)/V")}},
+        "monte_carlo": {"type": ["object", "null"], "properties": {
+            "runs": {"type": "integer", "minimum": 1, "maximum": 5000},
+            "seed": {"type": "integer"}}},
+        "label": {"type": "string"}}});
+    add(
+        "/api/simulations",
+        json!({"post": op("Start an altitude simulation (ADRC and/or PID, optional Monte Carlo)", Some(sim), "202")}),
+    );
+    add(
+        "/api/simulations/{id}",
+        json!({"parameters": id_param(),
+        "get": op("Simulation status and result (metrics, series ≤ 2000 points, Monte Carlo envelope)", None, "200"),
+        "delete": op("Cancel (the result is discarded)", None, "200")}),
+    );
     add(
         "/api/runs",
         json!({"get": op("Stored runs, newest first", None, "200")}),

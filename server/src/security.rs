@@ -37,6 +37,21 @@ impl SecurityConfig {
         }
     }
 
+    /// Whether `host` (a `Host` header value) addresses this server. Bound to every
+    /// interface (`0.0.0.0`, `::`) with a token, any name with the bound port is accepted:
+    /// the LAN reaches the machine by names the server cannot know, and the token (which
+    /// a rebinding page never has) protects every request.
+    fn host_allowed(&self, host: &str) -> bool {
+        if self.allowed_hosts().iter().any(|h| h == host) {
+            return true;
+        }
+        self.token.is_some()
+            && self.bind.ip().is_unspecified()
+            && host
+                .rsplit_once(':')
+                .is_some_and(|(_, p)| p == self.bind.port().to_string())
+    }
+
     /// Host names (with port) a request may address.
     fn allowed_hosts(&self) -> Vec<String> {
         let port = self.bind.port();
@@ -96,7 +111,7 @@ pub async fn guard(State(state): State<AppState>, mut req: Request, next: Next) 
     // A missing Host is not a browser (browsers always send it), so it cannot be rebinding.
     if let Some(host) = headers.get(header::HOST) {
         let host = host.to_str().unwrap_or("").to_ascii_lowercase();
-        if !cfg.allowed_hosts().contains(&host) {
+        if !cfg.host_allowed(&host) {
             return forbidden(
                 "forbidden_host",
                 format!(
@@ -144,10 +159,14 @@ pub async fn guard(State(state): State<AppState>, mut req: Request, next: Next) 
     if actuating {
         if let Some(origin) = headers.get(header::ORIGIN) {
             let origin = origin.to_str().unwrap_or("").to_ascii_lowercase();
-            let ok = cfg
-                .allowed_hosts()
-                .iter()
-                .any(|h| origin == format!("http://{h}"));
+            // Same origin: the page was served by the host this request addresses.
+            let host = headers
+                .get(header::HOST)
+                .and_then(|h| h.to_str().ok())
+                .map(str::to_ascii_lowercase);
+            let ok = origin
+                .strip_prefix("http://")
+                .is_some_and(|o| cfg.host_allowed(o) && host.as_deref().is_none_or(|h| h == o));
             if !ok {
                 return forbidden(
                     "forbidden_origin",
@@ -231,6 +250,23 @@ mod tests {
         assert!(hosts.contains(&"localhost:8080".to_owned()));
         assert!(hosts.contains(&"127.0.0.1:8080".to_owned()));
         assert!(!hosts.contains(&"evil.example:8080".to_owned()));
+    }
+
+    #[test]
+    fn any_lan_name_is_a_host_only_when_bound_everywhere_with_a_token() {
+        let lan = SecurityConfig {
+            bind: SocketAddr::from(([0, 0, 0, 0], 8080)),
+            token: Some("t".into()),
+        };
+        assert!(lan.host_allowed("bench-pc.local:8080"));
+        assert!(lan.host_allowed("192.168.1.5:8080"));
+        assert!(!lan.host_allowed("bench-pc.local:9090"));
+        let open = SecurityConfig {
+            token: None,
+            ..lan.clone()
+        };
+        assert!(!open.host_allowed("bench-pc.local:8080"));
+        assert!(!SecurityConfig::loopback(8080).host_allowed("evil.example:8080"));
     }
 
     #[test]

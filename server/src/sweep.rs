@@ -222,9 +222,7 @@ impl Program for SweepProgram {
             self.window.clear();
             self.index += 1;
             self.step_start = Some(at);
-            let Some(&next) = self.duties.get(self.index) else {
-                return None;
-            };
+            let &next = self.duties.get(self.index)?;
             self.report(0.0);
             return Some(next);
         }
@@ -296,7 +294,7 @@ mod tests {
         loop {
             let at = t0 + Duration::from_millis(10 * k);
             let s = Sample {
-                thrust_n: if k % 2 == 0 { 9.0 } else { 11.0 },
+                thrust_n: if k.is_multiple_of(2) { 9.0 } else { 11.0 },
                 ..Sample::default()
             };
             match p.step(at, &s) {

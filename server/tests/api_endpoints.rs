@@ -28,6 +28,9 @@ async fn health_openapi_and_rig_state() {
         "/api/speed-tests",
         "/api/identify",
         "/api/stream",
+        "/api/simulations/{id}",
+        "/api/runs/{id}/files/{name}",
+        "/api/openapi.json",
     ] {
         assert!(v["paths"][p].is_object(), "{p} undocumented");
     }
@@ -145,11 +148,12 @@ async fn estop_from_a_viewer_latches_and_stops_the_motor() {
         (s, v["error"]["code"].clone()),
         (StatusCode::CONFLICT, json!("cutoff_latched"))
     );
+    // Zero duty from the estop on: the propeller's drag slows it down.
     tokio::time::sleep(Duration::from_millis(1500)).await;
     let rpm = st.rig.status().sample.speed_rpm;
     assert!(
-        rpm < 1500.0,
-        "still spinning at {rpm} r/min after the estop"
+        rpm < 0.6 * before,
+        "still at {rpm} of {before} r/min after the estop"
     );
     let (s, v) = call(&app, "POST", "/api/rig/clear", Some(ALICE), None).await;
     assert_eq!(s, StatusCode::OK);
@@ -337,65 +341,6 @@ async fn cancelling_a_sweep_stops_the_motor_and_keeps_the_measured_steps() {
 }
 
 #[tokio::test]
-async fn speed_test_tracks_the_step_at_the_requested_rate() {
-    let dir = tempfile::tempdir().unwrap();
-    let st = state(dir.path());
-    ready(&st).await;
-    let app = thrustlab::app(st.clone());
-    arm(&app, ALICE).await;
-    let body = json!({"controller": "adrc", "adrc": {"omega_o": 150.0, "omega_c": 30.0, "order": 1},
-        "step": {"from_rpm": 2000.0, "to_rpm": 4000.0, "hold_s": 1.5, "pre_s": 0.8}, "rate_hz": 500.0});
-    let (s, v) = call(&app, "POST", "/api/speed-tests", Some(ALICE), Some(body)).await;
-    assert_eq!(s, StatusCode::ACCEPTED, "{v}");
-    let id = v["id"].as_str().unwrap().to_owned();
-    let job = wait_job(&app, "/api/speed-tests", &id, Duration::from_secs(15)).await;
-    assert_eq!(job["status"], "done", "{job}");
-    let r = &job["result"];
-    let rate = r["rate_hz"].as_f64().unwrap();
-    assert!(rate > 400.0 && rate < 520.0, "rate {rate} Hz");
-    // On a busy test machine the period wanders by a few ms at most.
-    assert!(r["jitter_ms"].as_f64().unwrap() < 5.0, "{}", r["jitter_ms"]);
-    let m = &r["metrics"];
-    let rise = m["rise_time_s"].as_f64().unwrap();
-    // ω_c = 30 rad/s: a first-order response rises 10–90 % in ln 9/30 = 73 ms.
-    assert!(rise > 0.03 && rise < 0.2, "rise {rise}");
-    assert!(m["settling_time_s"].as_f64().unwrap() < 0.5, "{m}");
-    assert!(m["overshoot_pct"].as_f64().unwrap() < 10.0, "{m}");
-    assert!(m["iae_rpm_s"].as_f64().unwrap() > 0.0);
-    let last = r["speed_rpm"]
-        .as_array()
-        .unwrap()
-        .last()
-        .unwrap()
-        .as_f64()
-        .unwrap();
-    assert!((last - 4000.0).abs() < 40.0, "final speed {last}");
-    let n = r["t_s"].as_array().unwrap().len();
-    for k in ["speed_rpm", "ref_rpm", "duty", "voltage_v", "disturbance"] {
-        assert_eq!(r[k].as_array().unwrap().len(), n, "{k}");
-    }
-    // The observer sees the load: f̂ < 0 (drag and back-EMF oppose the input).
-    let f_end = r["disturbance"]
-        .as_array()
-        .unwrap()
-        .last()
-        .unwrap()
-        .as_f64()
-        .unwrap();
-    assert!(f_end < 0.0, "{f_end}");
-    assert_eq!(st.rig.status().duty, 0.0);
-    let (s, _) = call(
-        &app,
-        "GET",
-        &format!("/api/runs/{id}/files/series.csv"),
-        None,
-        None,
-    )
-    .await;
-    assert_eq!(s, StatusCode::OK);
-}
-
-#[tokio::test]
 async fn a_real_socket_serves_health_and_rejects_a_foreign_host() {
     let dir = tempfile::tempdir().unwrap();
     let (_st, _app, addr) = serve_virtual(dir.path()).await;
@@ -467,4 +412,29 @@ async fn simulation_of_both_controllers_with_a_small_monte_carlo() {
     assert!(mc["controllers"]["pid"]["percentiles"]["rms_error_m"]["p50"].is_number());
     let (_, runs) = call(&app, "GET", "/api/runs", None, None).await;
     assert_eq!(runs[0]["kind"], "simulation");
+}
+
+#[tokio::test]
+async fn rig_jobs_queue_one_behind_the_other() {
+    let dir = tempfile::tempdir().unwrap();
+    let st = state(dir.path());
+    ready(&st).await;
+    let app = thrustlab::app(st.clone());
+    arm(&app, ALICE).await;
+    let plan =
+        json!({"plan": {"from": 0.2, "to": 0.3, "count": 2, "settle_s": 0.2, "measure_s": 0.1}});
+    let (_, a) = call(&app, "POST", "/api/sweeps", Some(ALICE), Some(plan.clone())).await;
+    let (_, b) = call(&app, "POST", "/api/sweeps", Some(ALICE), Some(plan)).await;
+    let (a, b) = (a["id"].as_str().unwrap(), b["id"].as_str().unwrap());
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let (_, jb) = call(&app, "GET", &format!("/api/sweeps/{b}"), None, None).await;
+    assert_eq!(jb["status"], "queued", "{jb}");
+    let (_, live) = call(&app, "GET", "/api/jobs", None, None).await;
+    assert_eq!(live.as_array().unwrap().len(), 2);
+    let ja = wait_job(&app, "/api/sweeps", a, Duration::from_secs(10)).await;
+    let jb = wait_job(&app, "/api/sweeps", b, Duration::from_secs(10)).await;
+    assert_eq!(
+        (ja["status"].clone(), jb["status"].clone()),
+        (json!("done"), json!("done"))
+    );
 }

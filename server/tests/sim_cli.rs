@@ -157,3 +157,64 @@ fn bad_input_gives_an_error_not_a_panic() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot parse"));
 }
+
+#[test]
+fn monte_carlo_varies_any_named_parameter() {
+    let v = json(&[
+        "--scenario",
+        "case1",
+        "--controller",
+        "adrc",
+        "--monte-carlo",
+        "4",
+        "--vary",
+        "mass=0.1",
+        "--json",
+    ]);
+    assert_eq!(v["varied"][0], "mass ±10 % uniform");
+    assert_eq!(v["adrc"]["converged_fraction"], 1.0);
+    let out = sim(&[
+        "--scenario",
+        "case1",
+        "--monte-carlo",
+        "2",
+        "--vary",
+        "wingspan=0.1",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown parameter `wingspan`"));
+}
+
+#[test]
+fn identified_parameters_replace_the_propeller() {
+    // A propeller 10 % stronger than the 21×10 preset, as `thrustlab identify` writes it.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("params.json");
+    let c_th = 2.8418e-6 * 1.1;
+    let c_q = 9.262e-8;
+    let k = (30.0 / std::f64::consts::PI).powi(2);
+    let text = serde_json::json!({
+        "propeller": { "name": "21x10-identified", "diameter_m": 0.5334, "pitch_m": 0.254,
+                       "k_t": c_th * k, "k_q": c_q * k },
+        "c_th_n_per_rpm2": c_th, "c_q_n_m_per_rpm2": c_q, "motor": null, "sources": []
+    });
+    std::fs::write(&path, text.to_string()).expect("write");
+    let p = path.to_str().expect("utf-8");
+    let with = json(&[
+        "--scenario",
+        "case2",
+        "--controller",
+        "adrc",
+        "--params",
+        p,
+        "--json",
+    ]);
+    let without = json(&["--scenario", "case2", "--controller", "adrc", "--json"]);
+    let (a, b) = (&with["adrc"]["energy_j"], &without["adrc"]["energy_j"]);
+    assert_ne!(a, b, "the identified propeller must change the run");
+    assert!(with["adrc"]["max_abs_error_m"].as_f64().expect("number") < 1.0);
+    std::fs::write(&path, "{\"propeller\": 1}").expect("write");
+    let out = sim(&["--scenario", "case2", "--params", p]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("params.json"));
+}

@@ -109,7 +109,14 @@ fn sweep_over_ptys_matches_the_truth() {
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("run");
     let result = thrustlab()
-        .args(["sweep", "--prop", "15x8", "--arm", "--values", "0.25,0.45,0.65"])
+        .args([
+            "sweep",
+            "--prop",
+            "15x8",
+            "--arm",
+            "--values",
+            "0.25,0.45,0.65",
+        ])
         .args(["--settle", "0.6", "--measure", "0.5"])
         .arg("--rig")
         .arg(format!("pty:{rig}"))
@@ -163,7 +170,9 @@ fn killing_the_virtual_rig_mid_sweep_reports_link_lost() {
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("run");
     let sweep = thrustlab()
-        .args(["sweep", "--prop", "15x8", "--arm", "--from", "0.2", "--to", "0.5"])
+        .args([
+            "sweep", "--prop", "15x8", "--arm", "--from", "0.2", "--to", "0.5",
+        ])
         .args(["--count", "6", "--settle", "0.4", "--measure", "0.4"])
         .arg("--rig")
         .arg(format!("pty:{rig}"))
@@ -177,7 +186,9 @@ fn killing_the_virtual_rig_mid_sweep_reports_link_lost() {
         .spawn()
         .expect("start sweep");
     let summary = out.join("summary.csv");
-    wait_until("the first step", Duration::from_secs(20), || lines_in(&summary) >= 2);
+    wait_until("the first step", Duration::from_secs(20), || {
+        lines_in(&summary) >= 2
+    });
     rig_child.kill().expect("kill the rig");
     let _ = rig_child.wait();
     let result = wait_output(sweep);
@@ -210,11 +221,24 @@ fn in_process_virtual_rig_by_default() {
     let out = dir.path().join("run");
     let result = in_process_sweep(
         &out,
-        &["--arm", "--values", "0.3,0.5", "--settle", "0.3", "--measure", "0.3", "--up-down"],
+        &[
+            "--arm",
+            "--values",
+            "0.3,0.5",
+            "--settle",
+            "0.3",
+            "--measure",
+            "0.3",
+            "--up-down",
+        ],
     )
     .output()
     .expect("run");
-    assert!(result.status.success(), "{}", String::from_utf8_lossy(&result.stderr));
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
     let (header, rows) = read_csv(&out.join("summary.csv"));
     let dir_i = column(&header, "Direction");
     let dirs: Vec<&str> = rows.iter().map(|r| r[dir_i].as_str()).collect();
@@ -230,7 +254,9 @@ fn in_process_virtual_rig_by_default() {
 fn refuses_to_arm_without_a_terminal_or_flag() {
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("run");
-    let result = in_process_sweep(&out, &["--values", "0.3"]).output().expect("run");
+    let result = in_process_sweep(&out, &["--values", "0.3"])
+        .output()
+        .expect("run");
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(!result.status.success());
     assert!(stderr.contains("--arm"), "{stderr}");
@@ -243,7 +269,15 @@ fn tight_current_limit_cuts_off_with_exit_code_2() {
     let out = dir.path().join("run");
     let result = in_process_sweep(
         &out,
-        &["--arm", "--values", "0.3,0.6", "--settle", "0.3", "--measure", "0.3"],
+        &[
+            "--arm",
+            "--values",
+            "0.3,0.6",
+            "--settle",
+            "0.3",
+            "--measure",
+            "0.3",
+        ],
     )
     .args(["--max-current", "8", "--slew", "0.25"])
     .output()
@@ -265,7 +299,15 @@ fn sigint_stops_the_motor_and_reports_aborted() {
     let out = dir.path().join("run");
     let child = in_process_sweep(
         &out,
-        &["--arm", "--values", "0.3,0.3,0.3,0.3", "--settle", "0.5", "--measure", "0.5"],
+        &[
+            "--arm",
+            "--values",
+            "0.3,0.3,0.3,0.3",
+            "--settle",
+            "0.5",
+            "--measure",
+            "0.5",
+        ],
     )
     .spawn()
     .expect("start");
@@ -289,7 +331,15 @@ fn sigkill_of_the_sweep_leaves_a_readable_raw_csv() {
     let out = dir.path().join("run");
     let mut child = in_process_sweep(
         &out,
-        &["--arm", "--values", "0.3,0.4,0.5", "--settle", "1", "--measure", "1"],
+        &[
+            "--arm",
+            "--values",
+            "0.3,0.4,0.5",
+            "--settle",
+            "1",
+            "--measure",
+            "1",
+        ],
     )
     .spawn()
     .expect("start");
@@ -301,4 +351,34 @@ fn sigkill_of_the_sweep_leaves_a_readable_raw_csv() {
     assert!(rows >= 700, "{rows} rows survived");
     // The metadata was written at the start and says so.
     assert_eq!(run_json(&out)["outcome"]["status"], "running");
+}
+
+#[test]
+fn plan_file_with_flag_overrides() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let plan = dir.path().join("plan.toml");
+    std::fs::write(
+        &plan,
+        "kind = \"list\"\nvalues = [0.25, 0.35, 0.45]\nsettle_s = 5.0\nmeasure_s = 0.3\n",
+    )
+    .expect("write plan");
+    let out = dir.path().join("run");
+    let result = in_process_sweep(&out, &["--arm", "--settle", "0.3"])
+        .arg("--plan")
+        .arg(&plan)
+        .output()
+        .expect("run");
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
+    let meta = run_json(&out);
+    assert_eq!(meta["plan"]["kind"], "list");
+    assert_eq!(meta["plan"]["settle_s"], 0.3, "the flag overrides the file");
+    assert_eq!(meta["plan"]["measure_s"], 0.3);
+    let (header, rows) = read_csv(&out.join("summary.csv"));
+    let d = column(&header, "ESC duty (%)");
+    let duties: Vec<f64> = rows.iter().map(|r| number(r, d)).collect();
+    assert_eq!(duties, [25.0, 35.0, 45.0]);
 }

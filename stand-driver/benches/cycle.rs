@@ -1,11 +1,14 @@
 //! Closed-loop cycle rate: one SET_DUTY plus one GET_VALUES_SELECTIVE round trip to the
 //! virtual ESC over a pseudo-terminal, as a speed controller would run it.
 //!
-//! With 115200-baud pacing the wire bounds the rate: SET_DUTY is 10 bytes, the request 9,
-//! the reply (ERPM, v_in, duty, motor current) 23, so ≈ 42 bytes × 10 bits ≈ 3.6 ms, i.e.
+//! With 115200-baud pacing the wire bounds the rate: SET_DUTY is 10 bytes, the request 10,
+//! the reply (ERPM, v_in, duty, motor current) 22, so ≈ 42 bytes × 10 bits ≈ 3.6 ms, i.e.
 //! ≈ 280 cycles/s. Unpaced, the pty and the two event loops are the limit.
 //!
 //! `cargo bench -p stand-driver --bench cycle`: divan's throughput column is cycles/s.
+//! Measured on the shared 2-core box (load 4–7 from other builds): unpaced median
+//! 12–60 µs per cycle (≈ 16 000–80 000 cycles/s; mean ≥ 10 000/s), paced median
+//! ≈ 4.1 ms (≈ 240 cycles/s, 85 % of the wire budget).
 
 use divan::Bencher;
 use divan::counter::ItemsCount;
@@ -64,10 +67,7 @@ fn set_duty_get_values_selective(bencher: Bencher, paced: bool) {
         duty = if duty > 0.0 { 0.0 } else { 0.02 };
         f.rt.block_on(async {
             f.client.set_duty(duty).await.expect("set duty");
-            f.client
-                .get_values_selective(MASK)
-                .await
-                .expect("values")
+            f.client.get_values_selective(MASK).await.expect("values")
         })
     });
     f.rt.block_on(async {

@@ -168,11 +168,9 @@ impl std::fmt::Display for Cutoff {
         let unit = self.reason.unit();
         match self.reason {
             CutoffReason::EmergencyStop => write!(f, "emergency stop at t = {:.3} s", self.at_s),
-            CutoffReason::EscFault => write!(
-                f,
-                "ESC fault code {} at t = {:.3} s",
-                self.value, self.at_s
-            ),
+            CutoffReason::EscFault => {
+                write!(f, "ESC fault code {} at t = {:.3} s", self.value, self.at_s)
+            }
             _ => write!(
                 f,
                 "{}: {:.3} {unit} against a limit of {:.3} {unit} at t = {:.3} s",
@@ -352,18 +350,58 @@ impl SafetyMonitor {
         let l = self.limits;
         let armed = self.is_armed();
         let mut checks: Vec<(CutoffReason, Option<f64>, f64, bool)> = vec![
-            (CutoffReason::OverCurrent, t.current_a.map(f64::abs), l.max_current_a, true),
-            (CutoffReason::OverVoltage, t.voltage_v, l.max_voltage_v, true),
-            (CutoffReason::OverSpeed, t.speed_rpm.map(f64::abs), l.max_speed_rpm, true),
-            (CutoffReason::OverThrust, t.thrust_n.map(f64::abs), l.max_thrust_n, true),
-            (CutoffReason::OverTorque, t.torque_nm.map(f64::abs), l.max_torque_nm, true),
-            (CutoffReason::OverTemperature, t.temperature_c, l.max_temperature_c, true),
-            (CutoffReason::Vibration, t.vibration_m_s2.map(f64::abs), l.max_vibration_m_s2, true),
+            (
+                CutoffReason::OverCurrent,
+                t.current_a.map(f64::abs),
+                l.max_current_a,
+                true,
+            ),
+            (
+                CutoffReason::OverVoltage,
+                t.voltage_v,
+                l.max_voltage_v,
+                true,
+            ),
+            (
+                CutoffReason::OverSpeed,
+                t.speed_rpm.map(f64::abs),
+                l.max_speed_rpm,
+                true,
+            ),
+            (
+                CutoffReason::OverThrust,
+                t.thrust_n.map(f64::abs),
+                l.max_thrust_n,
+                true,
+            ),
+            (
+                CutoffReason::OverTorque,
+                t.torque_nm.map(f64::abs),
+                l.max_torque_nm,
+                true,
+            ),
+            (
+                CutoffReason::OverTemperature,
+                t.temperature_c,
+                l.max_temperature_c,
+                true,
+            ),
+            (
+                CutoffReason::Vibration,
+                t.vibration_m_s2.map(f64::abs),
+                l.max_vibration_m_s2,
+                true,
+            ),
         ];
         // A low bus voltage only matters while the motor may draw from it (a disarmed
         // bench with its pack unplugged reads 0 V).
         if armed {
-            checks.push((CutoffReason::UnderVoltage, t.voltage_v, l.min_voltage_v, false));
+            checks.push((
+                CutoffReason::UnderVoltage,
+                t.voltage_v,
+                l.min_voltage_v,
+                false,
+            ));
         }
         for (reason, value, limit, upper) in checks {
             let Some(v) = value else { continue };
@@ -389,10 +427,17 @@ impl SafetyMonitor {
         if !self.is_armed() {
             return None;
         }
-        let since = self.last_telemetry_s.map_or(self.armed_at_s, |t| t.max(self.armed_at_s));
+        let since = self
+            .last_telemetry_s
+            .map_or(self.armed_at_s, |t| t.max(self.armed_at_s));
         let silent = now_s - since;
         if silent > self.limits.link_timeout_s {
-            self.trip(now_s, CutoffReason::LinkSilent, silent, self.limits.link_timeout_s);
+            self.trip(
+                now_s,
+                CutoffReason::LinkSilent,
+                silent,
+                self.limits.link_timeout_s,
+            );
             return self.cutoff();
         }
         None
@@ -408,9 +453,7 @@ impl SafetyMonitor {
         let out = self.output();
         let due = match self.last_sent {
             None => true,
-            Some((at, value)) => {
-                value != out || now_s - at >= self.limits.heartbeat_period_s
-            }
+            Some((at, value)) => value != out || now_s - at >= self.limits.heartbeat_period_s,
         };
         if due {
             self.last_sent = Some((now_s, out));
@@ -429,9 +472,13 @@ impl SafetyMonitor {
     /// The latest time by which the driver must call [`SafetyMonitor::poll_transmit`]
     /// again: the next heartbeat, or the link-silence deadline while armed.
     pub fn poll_timeout(&self) -> Option<f64> {
-        let heartbeat = self.last_sent.map(|(at, _)| at + self.limits.heartbeat_period_s);
+        let heartbeat = self
+            .last_sent
+            .map(|(at, _)| at + self.limits.heartbeat_period_s);
         let silence = if self.is_armed() {
-            let since = self.last_telemetry_s.map_or(self.armed_at_s, |t| t.max(self.armed_at_s));
+            let since = self
+                .last_telemetry_s
+                .map_or(self.armed_at_s, |t| t.max(self.armed_at_s));
             Some(since + self.limits.link_timeout_s)
         } else {
             None

@@ -360,6 +360,24 @@ fn overlong_lines_and_garbage_are_dropped_and_the_next_line_survives() {
 }
 
 #[test]
+fn undrained_buffer_is_bounded_and_recovers_at_the_next_line() {
+    let good = line_of(&RigMessage::Event(RigEvent::Boot));
+    let pushes = 10_000;
+    let mut dec = LineDecoder::new();
+    for _ in 0..pushes {
+        dec.push(good.as_bytes());
+    }
+    let total = (pushes * good.len()) as u64;
+    assert_eq!(dec.overflowed_bytes(), total - 64 * 1024, "64 KiB kept");
+    let msgs: Vec<_> = std::iter::from_fn(|| dec.next_message()).collect();
+    assert!(
+        msgs.iter().all(Result::is_ok),
+        "the cut line is dropped, not misparsed"
+    );
+    assert!(msgs.len() >= 64 * 1024 / good.len() - 1, "{}", msgs.len());
+}
+
+#[test]
 fn device_side_reads_requests_from_a_stream() {
     let mut stream = Vec::new();
     for req in [

@@ -255,6 +255,36 @@ fn oracle_decodes_our_fw_version_reply() {
     );
 }
 
+/// Older firmware sends a shorter FW_VERSION reply; the absent fields read as defaults.
+#[test]
+fn short_fw_version_reply_decodes() {
+    let mut payload = vec![0, 3, 40];
+    payload.extend_from_slice(b"410\0");
+    payload.extend_from_slice(&[9; 12]);
+    let Reply::FwVersion(fw) = decode_reply(&payload).unwrap() else {
+        panic!()
+    };
+    assert_eq!((fw.major, fw.minor, fw.hw_name.as_str()), (3, 40, "410"));
+    assert_eq!(fw.uuid, [9; 12]);
+    assert_eq!((fw.fw_name.as_str(), fw.hw_crc), ("", 0));
+    assert_eq!(
+        decode_reply(&[0, 2, 18]).unwrap(),
+        Reply::FwVersion(FwVersion {
+            major: 2,
+            minor: 18,
+            ..FwVersion::default()
+        })
+    );
+    assert!(
+        decode_reply(&[0, 3, 40, b'4', b'1']).is_err(),
+        "unterminated name"
+    );
+    assert!(
+        decode_reply(&[0, 3, 40, 0, 1, 2, 3]).is_err(),
+        "uuid cut short"
+    );
+}
+
 /// Commands the oracle encodes decode with our device side.
 #[test]
 fn oracle_commands_decode_with_ours() {
@@ -584,6 +614,29 @@ proptest! {
         prop_assert_eq!(m, mask);
         values_match(&v, &d, mask)?;
         prop_assert_eq!(d, v.masked(mask));
+    }
+
+    #[test]
+    fn fw_version_round_trip(
+        major in any::<u8>(), minor in any::<u8>(),
+        hw_name in "[ -~]{0,64}", fw_name in "[ -~]{0,64}",
+        uuid in any::<[u8; 12]>(), flags in any::<[u8; 6]>(), bools in any::<(bool, bool)>(),
+        hw_crc in any::<u32>(),
+    ) {
+        let fw = FwVersion {
+            major, minor, hw_name, uuid,
+            pairing_done: bools.0,
+            test_version: flags[0],
+            hw_type: flags[1],
+            custom_config_num: flags[2],
+            has_phase_filters: bools.1,
+            qml_hw: flags[3],
+            qml_app: flags[4],
+            nrf_flags: flags[5],
+            fw_name, hw_crc,
+        };
+        let frame = reply_frame(&Reply::FwVersion(fw.clone()));
+        prop_assert_eq!(decode_reply(payload_of(&frame)).unwrap(), Reply::FwVersion(fw));
     }
 
     /// Whatever bytes arrive, split anywhere: no panic, and every payload that comes out was

@@ -1,8 +1,6 @@
 //! The safety monitor's specification, on a virtual clock (time is an argument).
 
-use stand_driver::safety::{
-    ArmError, CutoffReason, Limits, SafetyMonitor, SafetyState, Telemetry,
-};
+use stand_driver::safety::{ArmError, CutoffReason, Limits, SafetyMonitor, SafetyState, Telemetry};
 
 fn armed() -> SafetyMonitor {
     let mut m = SafetyMonitor::new(Limits::default());
@@ -69,63 +67,109 @@ fn every_limit_trips_with_reason_value_and_limit() {
     let cases: Vec<(CutoffReason, Telemetry, f64, f64)> = vec![
         (
             CutoffReason::OverCurrent,
-            Telemetry { current_a: Some(-(l.max_current_a + 1.0)), ..nominal() },
+            Telemetry {
+                current_a: Some(-(l.max_current_a + 1.0)),
+                ..nominal()
+            },
             l.max_current_a + 1.0,
             l.max_current_a,
         ),
         (
             CutoffReason::UnderVoltage,
-            Telemetry { voltage_v: Some(l.min_voltage_v - 0.5), ..nominal() },
+            Telemetry {
+                voltage_v: Some(l.min_voltage_v - 0.5),
+                ..nominal()
+            },
             l.min_voltage_v - 0.5,
             l.min_voltage_v,
         ),
         (
             CutoffReason::OverVoltage,
-            Telemetry { voltage_v: Some(l.max_voltage_v + 0.5), ..nominal() },
+            Telemetry {
+                voltage_v: Some(l.max_voltage_v + 0.5),
+                ..nominal()
+            },
             l.max_voltage_v + 0.5,
             l.max_voltage_v,
         ),
         (
             CutoffReason::OverSpeed,
-            Telemetry { speed_rpm: Some(l.max_speed_rpm + 10.0), ..nominal() },
+            Telemetry {
+                speed_rpm: Some(l.max_speed_rpm + 10.0),
+                ..nominal()
+            },
             l.max_speed_rpm + 10.0,
             l.max_speed_rpm,
         ),
         (
             CutoffReason::OverThrust,
-            Telemetry { thrust_n: Some(l.max_thrust_n * 1.01), ..nominal() },
+            Telemetry {
+                thrust_n: Some(l.max_thrust_n * 1.01),
+                ..nominal()
+            },
             l.max_thrust_n * 1.01,
             l.max_thrust_n,
         ),
         (
             CutoffReason::OverTorque,
-            Telemetry { torque_nm: Some(l.max_torque_nm + 0.1), ..nominal() },
+            Telemetry {
+                torque_nm: Some(l.max_torque_nm + 0.1),
+                ..nominal()
+            },
             l.max_torque_nm + 0.1,
             l.max_torque_nm,
         ),
         (
             CutoffReason::OverTemperature,
-            Telemetry { temperature_c: Some(l.max_temperature_c + 1.0), ..nominal() },
+            Telemetry {
+                temperature_c: Some(l.max_temperature_c + 1.0),
+                ..nominal()
+            },
             l.max_temperature_c + 1.0,
             l.max_temperature_c,
         ),
         (
             CutoffReason::Vibration,
-            Telemetry { vibration_m_s2: Some(l.max_vibration_m_s2 + 1.0), ..nominal() },
+            Telemetry {
+                vibration_m_s2: Some(l.max_vibration_m_s2 + 1.0),
+                ..nominal()
+            },
             l.max_vibration_m_s2 + 1.0,
             l.max_vibration_m_s2,
         ),
-        (CutoffReason::EscFault, Telemetry { esc_fault: Some(4), ..nominal() }, 4.0, 0.0),
+        (
+            CutoffReason::EscFault,
+            Telemetry {
+                esc_fault: Some(4),
+                ..nominal()
+            },
+            4.0,
+            0.0,
+        ),
     ];
     for (reason, reading, value, limit) in cases {
         let mut m = armed();
         assert_eq!(m.observe(1.0, &nominal()), None);
-        let c = m.observe(2.5, &reading).unwrap_or_else(|| panic!("{reason:?} must trip"));
+        let c = m
+            .observe(2.5, &reading)
+            .unwrap_or_else(|| panic!("{reason:?} must trip"));
         assert_eq!(c.reason, reason);
-        assert!((c.value - value).abs() < 1e-9, "{reason:?}: value {}", c.value);
-        assert!((c.limit - limit).abs() < 1e-9, "{reason:?}: limit {}", c.limit);
+        assert!(
+            (c.value - value).abs() < 1e-9,
+            "{reason:?}: value {}",
+            c.value
+        );
+        assert!(
+            (c.limit - limit).abs() < 1e-9,
+            "{reason:?}: limit {}",
+            c.limit
+        );
         assert_eq!(c.at_s, 2.5);
-        assert_eq!(m.output(), 0.0, "{reason:?}: the output is zero once tripped");
+        assert_eq!(
+            m.output(),
+            0.0,
+            "{reason:?}: the output is zero once tripped"
+        );
         assert!(c.to_string().contains(&reason.to_string()) || reason == CutoffReason::EscFault);
     }
 }
@@ -146,7 +190,13 @@ fn a_reading_exactly_at_the_limit_passes() {
 fn nan_reading_trips() {
     let mut m = armed();
     let c = m
-        .observe(1.0, &Telemetry { thrust_n: Some(f64::NAN), ..nominal() })
+        .observe(
+            1.0,
+            &Telemetry {
+                thrust_n: Some(f64::NAN),
+                ..nominal()
+            },
+        )
         .expect("a NaN sensor is not trusted");
     assert_eq!(c.reason, CutoffReason::OverThrust);
 }
@@ -154,8 +204,15 @@ fn nan_reading_trips() {
 #[test]
 fn under_voltage_only_matters_while_armed() {
     let mut m = SafetyMonitor::new(Limits::default());
-    let unplugged = Telemetry { voltage_v: Some(0.0), ..nominal() };
-    assert_eq!(m.observe(0.0, &unplugged), None, "a disarmed bench may read 0 V");
+    let unplugged = Telemetry {
+        voltage_v: Some(0.0),
+        ..nominal()
+    };
+    assert_eq!(
+        m.observe(0.0, &unplugged),
+        None,
+        "a disarmed bench may read 0 V"
+    );
     m.arm(1.0).expect("arms");
     let c = m.observe(1.1, &unplugged).expect("armed: 0 V trips");
     assert_eq!(c.reason, CutoffReason::UnderVoltage);
@@ -164,8 +221,14 @@ fn under_voltage_only_matters_while_armed() {
 #[test]
 fn cutoff_is_latched_until_clear_which_lands_disarmed() {
     let mut m = armed();
-    m.observe(1.0, &Telemetry { current_a: Some(500.0), ..nominal() })
-        .expect("trips");
+    m.observe(
+        1.0,
+        &Telemetry {
+            current_a: Some(500.0),
+            ..nominal()
+        },
+    )
+    .expect("trips");
     // The condition goes away: the cutoff stays.
     for i in 0..50 {
         assert_eq!(m.observe(1.0 + f64::from(i) * 0.1, &nominal()), None);
@@ -177,7 +240,10 @@ fn cutoff_is_latched_until_clear_which_lands_disarmed() {
     }
     // The first cause is kept: a second trip does not overwrite it.
     m.estop(9.0);
-    assert_eq!(m.cutoff().map(|c| c.reason), Some(CutoffReason::OverCurrent));
+    assert_eq!(
+        m.cutoff().map(|c| c.reason),
+        Some(CutoffReason::OverCurrent)
+    );
     // Arming is refused while latched.
     assert!(matches!(m.arm(10.0), Err(ArmError::CutoffLatched(_))));
     m.disarm();
@@ -196,7 +262,10 @@ fn cutoff_is_latched_until_clear_which_lands_disarmed() {
 fn estop_trips_from_any_state() {
     let mut m = SafetyMonitor::new(Limits::default());
     m.estop(0.5);
-    assert_eq!(m.cutoff().map(|c| c.reason), Some(CutoffReason::EmergencyStop));
+    assert_eq!(
+        m.cutoff().map(|c| c.reason),
+        Some(CutoffReason::EmergencyStop)
+    );
     assert!(m.arm(1.0).is_err());
 }
 
@@ -233,11 +302,18 @@ fn poll_transmit_yields_zero_at_once_on_link_silence() {
 
 #[test]
 fn heartbeat_repeats_the_command_every_period() {
-    let l = Limits { link_timeout_s: 1e9, ..Limits::default() };
+    let l = Limits {
+        link_timeout_s: 1e9,
+        ..Limits::default()
+    };
     let mut m = SafetyMonitor::new(l);
     m.arm(0.0).expect("arms");
     m.set_demand(0.25);
-    assert_eq!(m.poll_transmit(0.0), Some(0.25), "first command goes out at once");
+    assert_eq!(
+        m.poll_transmit(0.0),
+        Some(0.25),
+        "first command goes out at once"
+    );
     let dt = 0.001;
     let mut sent_at = vec![0.0];
     let mut t = 0.0;
@@ -270,7 +346,10 @@ fn heartbeat_repeats_the_command_every_period() {
 fn preset_limits_differ_and_unknown_is_none() {
     let a = Limits::for_preset("15x8").expect("preset");
     let b = Limits::for_preset("21x10").expect("preset");
-    assert!(b.min_voltage_v > a.max_voltage_v, "12S minimum above 6S maximum");
+    assert!(
+        b.min_voltage_v > a.max_voltage_v,
+        "12S minimum above 6S maximum"
+    );
     assert!(b.max_speed_rpm < a.max_speed_rpm);
     assert!(Limits::for_preset("9x4").is_none());
 }

@@ -7,13 +7,13 @@ mod sweep_support;
 
 use std::time::Duration;
 
-use sweep_support::{Proxy, stand_for};
 use stand_driver::protocol::vesc::Command;
 use stand_driver::runfile::{RAW_FILE, RunWriter, SUMMARY_FILE};
 use stand_driver::safety::{CutoffReason, Limits};
 use stand_driver::sim::VirtualRig;
 use stand_driver::sweep::engine::{Arming, Outcome, Progress, SweepConfig, SweepError, run_sweep};
 use stand_driver::sweep::plan::{Shape, SweepPlan};
+use sweep_support::{Proxy, stand_for};
 
 fn short_plan(values: Vec<f64>) -> SweepPlan {
     SweepPlan {
@@ -52,10 +52,19 @@ async fn completed_sweep_matches_the_truth_and_writes_run_files() {
     assert_eq!(report.outcome, Outcome::Completed, "{:?}", report.outcome);
     assert!(report.stop_errors.is_empty(), "{:?}", report.stop_errors);
     assert_eq!(report.steps.len(), 3);
-    assert!(matches!(events.first(), Some(Progress::Started { steps: 3, .. })));
-    assert!(matches!(events.last(), Some(Progress::Finished(Outcome::Completed))));
+    assert!(matches!(
+        events.first(),
+        Some(Progress::Started { steps: 3, .. })
+    ));
+    assert!(matches!(
+        events.last(),
+        Some(Progress::Finished(Outcome::Completed))
+    ));
     assert_eq!(
-        events.iter().filter(|e| matches!(e, Progress::StepDone(_))).count(),
+        events
+            .iter()
+            .filter(|e| matches!(e, Progress::StepDone(_)))
+            .count(),
         3
     );
 
@@ -134,7 +143,11 @@ async fn cancellation_stops_the_motor_first() {
     )
     .await
     .unwrap();
-    assert!(matches!(report.outcome, Outcome::Aborted { .. }), "{:?}", report.outcome);
+    assert!(
+        matches!(report.outcome, Outcome::Aborted { .. }),
+        "{:?}",
+        report.outcome
+    );
     assert!(report.steps.len() < 4);
     assert!(sweep_support::eventually_zero(&rig).await);
     // The motor spins down (released), it is not held.
@@ -148,11 +161,41 @@ async fn each_cutoff_trips_the_sweep() {
     // (limit overrides, expected reason): each at a value the plan's 0.6 duty crosses.
     let base = Limits::default();
     let cases = [
-        (Limits { max_current_a: 3.0, ..base }, CutoffReason::OverCurrent),
-        (Limits { max_speed_rpm: 3000.0, ..base }, CutoffReason::OverSpeed),
-        (Limits { max_thrust_n: 5.0, ..base }, CutoffReason::OverThrust),
-        (Limits { max_torque_nm: 0.1, ..base }, CutoffReason::OverTorque),
-        (Limits { min_voltage_v: 23.0, ..base }, CutoffReason::UnderVoltage),
+        (
+            Limits {
+                max_current_a: 3.0,
+                ..base
+            },
+            CutoffReason::OverCurrent,
+        ),
+        (
+            Limits {
+                max_speed_rpm: 3000.0,
+                ..base
+            },
+            CutoffReason::OverSpeed,
+        ),
+        (
+            Limits {
+                max_thrust_n: 5.0,
+                ..base
+            },
+            CutoffReason::OverThrust,
+        ),
+        (
+            Limits {
+                max_torque_nm: 0.1,
+                ..base
+            },
+            CutoffReason::OverTorque,
+        ),
+        (
+            Limits {
+                min_voltage_v: 23.0,
+                ..base
+            },
+            CutoffReason::UnderVoltage,
+        ),
     ];
     for (i, (limits, reason)) in cases.into_iter().enumerate() {
         let rig = VirtualRig::preset("15x8", 10 + i as u64).unwrap();
@@ -204,7 +247,10 @@ async fn rig_link_dropping_mid_sweep_is_link_lost_and_zeroes_the_esc() {
     match &report.outcome {
         Outcome::LinkLost { link, message } => {
             assert_eq!(link, "rig");
-            assert!(message.contains("lost") || message.contains("telemetry"), "{message}");
+            assert!(
+                message.contains("lost") || message.contains("telemetry"),
+                "{message}"
+            );
         }
         o => panic!("expected link lost, got {o:?}"),
     }
@@ -277,9 +323,13 @@ async fn silent_host_lets_the_esc_time_out_and_the_engine_reports_the_esc_link()
     );
     // The ESC's own watchdog released the motor after its 1 s timeout.
     tokio::time::sleep(Duration::from_millis(1200)).await;
-    let (timed_out, last) = rig.with_rig(|r| (r.esc().has_timeout(), r.esc().last_control_command()));
+    let (timed_out, last) =
+        rig.with_rig(|r| (r.esc().has_timeout(), r.esc().last_control_command()));
     assert!(timed_out, "the ESC timed out on the silent host");
-    assert!(matches!(last, Some(Command::SetDuty(d)) if d > 0.3), "{last:?}: the zero never arrived");
+    assert!(
+        matches!(last, Some(Command::SetDuty(d)) if d > 0.3),
+        "{last:?}: the zero never arrived"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -309,7 +359,11 @@ async fn pwm_rig_sweeps_in_microseconds_and_ends_disarmed() {
     assert_eq!(report.steps.len(), 2);
     for s in &report.steps {
         let n = s.speed_rpm().unwrap();
-        assert!(n > 1000.0, "the motor turned at {} µs: {n} r/min", s.command);
+        assert!(
+            n > 1000.0,
+            "the motor turned at {} µs: {n} r/min",
+            s.command
+        );
         let expected = truth.c_th_n_per_rpm2 * n * n;
         assert!((s.thrust_n().unwrap() - expected).abs() < 0.05 * expected + 0.1);
         assert!(s.mean[11].is_none(), "no VESC channels on a PWM rig");
@@ -345,4 +399,60 @@ async fn a_plan_in_the_wrong_unit_is_refused() {
     )
     .await;
     assert!(matches!(r, Err(SweepError::WrongUnit { .. })), "{r:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ramp_with_slew_is_summarised_per_bin() {
+    let rig = VirtualRig::preset("15x8", 12).unwrap();
+    let mut stand = stand_for(&rig);
+    let plan = SweepPlan {
+        shape: Shape::Ramp {
+            from: 0.2,
+            to: 0.5,
+            duration_s: 2.0,
+            bins: 4,
+        },
+        settle_s: 0.3,
+        slew_per_s: Some(0.5),
+        ..SweepPlan::default()
+    };
+    let mut commands = Vec::new();
+    let mut progress = |p: Progress| {
+        if let Progress::Sample(l) = p {
+            commands.push(l.command);
+        }
+    };
+    let report = run_sweep(
+        &mut stand,
+        &SweepConfig::new(plan, Limits::default()),
+        Arming::Confirmed,
+        None,
+        &mut progress,
+        std::future::pending(),
+    )
+    .await
+    .unwrap();
+    assert_eq!(report.outcome, Outcome::Completed, "{:?}", report.outcome);
+    let centres: Vec<f64> = report.steps.iter().map(|s| s.command).collect();
+    for (c, want) in centres.iter().zip([0.2375, 0.3125, 0.3875, 0.4625]) {
+        assert!((c - want).abs() < 1e-9, "{centres:?}");
+    }
+    for w in report.steps.windows(2) {
+        assert!(w[1].thrust_n() > w[0].thrust_n(), "thrust follows the ramp");
+    }
+    let counts: Vec<usize> = report.steps.iter().map(|s| s.samples).collect();
+    assert!(counts.iter().all(|n| (400..600).contains(n)), "{counts:?}");
+    // The slew limit held everywhere, including the way back to zero: without it the
+    // command would jump by 0.2 at the start and 0.5 at the end. (Between two samples the
+    // loop may have stalled on a loaded machine, so allow 0.38 s of slew per sample; the
+    // exact rate per tick is the sequencer's unit test.)
+    for w in commands.windows(2) {
+        assert!(
+            (w[1] - w[0]).abs() <= 0.5 * 0.38 + 1e-9,
+            "{} → {}",
+            w[0],
+            w[1]
+        );
+    }
+    assert!(commands.last().is_some_and(|c| *c < 0.05));
 }

@@ -19,7 +19,9 @@ fn api_body_parses_with_documented_defaults() {
 #[test]
 fn json_round_trip_and_toml_file() {
     let p = SweepPlan {
-        shape: Shape::List { values: vec![1100.0, 1300.0, 1500.0] },
+        shape: Shape::List {
+            values: vec![1100.0, 1300.0, 1500.0],
+        },
         unit: CommandUnit::ThrottleUs,
         settle_s: 2.0,
         measure_s: 0.5,
@@ -39,7 +41,12 @@ fn json_round_trip_and_toml_file() {
     )
     .expect("write");
     let t = SweepPlan::from_file(&path).expect("TOML plan");
-    let cmds: Vec<f64> = t.steps().expect("valid").iter().map(|s| s.command()).collect();
+    let cmds: Vec<f64> = t
+        .steps()
+        .expect("valid")
+        .iter()
+        .map(|s| s.command())
+        .collect();
     let want = [0.2, 0.4, 0.6, 0.4, 0.2];
     assert_eq!(cmds.len(), want.len());
     for (c, w) in cmds.iter().zip(want) {
@@ -62,13 +69,21 @@ fn bad_plan_file_names_the_file() {
 #[test]
 fn up_down_repeats_directions_and_indices() {
     let p = SweepPlan {
-        shape: Shape::Steps { from: 0.2, to: 0.8, count: 4 },
+        shape: Shape::Steps {
+            from: 0.2,
+            to: 0.8,
+            count: 4,
+        },
         up_down: true,
         repeats: 2,
         ..SweepPlan::default()
     };
     let s = p.steps().expect("valid");
-    assert_eq!(s.len(), 2 * (4 + 3), "the top step is not repeated on the way down");
+    assert_eq!(
+        s.len(),
+        2 * (4 + 3),
+        "the top step is not repeated on the way down"
+    );
     assert!(s.iter().enumerate().all(|(i, st)| st.index == i));
     assert_eq!(s[3].direction, Direction::Up);
     assert!((s[3].command() - 0.8).abs() < 1e-12);
@@ -82,7 +97,12 @@ fn up_down_repeats_directions_and_indices() {
 #[test]
 fn ramp_is_continuous_bins_with_one_settle() {
     let p = SweepPlan {
-        shape: Shape::Ramp { from: 0.1, to: 0.5, duration_s: 8.0, bins: 4 },
+        shape: Shape::Ramp {
+            from: 0.1,
+            to: 0.5,
+            duration_s: 8.0,
+            bins: 4,
+        },
         ..SweepPlan::default()
     };
     let s = p.steps().expect("valid");
@@ -101,31 +121,58 @@ fn ramp_is_continuous_bins_with_one_settle() {
 #[test]
 fn validation_rejects_out_of_range_and_bad_times() {
     let bad_duty = SweepPlan {
-        shape: Shape::Steps { from: 0.1, to: 1.2, count: 3 },
+        shape: Shape::Steps {
+            from: 0.1,
+            to: 1.2,
+            count: 3,
+        },
         ..SweepPlan::default()
     };
-    assert!(matches!(bad_duty.validate(), Err(PlanError::OutOfRange { value, .. }) if value == 1.2));
+    assert!(
+        matches!(bad_duty.validate(), Err(PlanError::OutOfRange { value, .. }) if value == 1.2)
+    );
     let duty_as_us = SweepPlan {
         shape: Shape::List { values: vec![0.5] },
         unit: CommandUnit::ThrottleUs,
         ..SweepPlan::default()
     };
     assert!(duty_as_us.validate().is_err(), "0.5 µs is not a throttle");
-    let no_measure = SweepPlan { measure_s: 0.0, ..SweepPlan::default() };
+    let no_measure = SweepPlan {
+        measure_s: 0.0,
+        ..SweepPlan::default()
+    };
     let e = no_measure.validate().expect_err("zero window");
     assert!(e.to_string().contains("measure_s"), "{e}");
-    let neg = SweepPlan { settle_s: -1.0, ..SweepPlan::default() };
+    let neg = SweepPlan {
+        settle_s: -1.0,
+        ..SweepPlan::default()
+    };
     assert!(neg.validate().is_err());
-    let nan = SweepPlan { shape: Shape::List { values: vec![f64::NAN] }, ..SweepPlan::default() };
+    let nan = SweepPlan {
+        shape: Shape::List {
+            values: vec![f64::NAN],
+        },
+        ..SweepPlan::default()
+    };
     assert!(nan.validate().is_err());
-    let empty = SweepPlan { shape: Shape::List { values: vec![] }, ..SweepPlan::default() };
+    let empty = SweepPlan {
+        shape: Shape::List { values: vec![] },
+        ..SweepPlan::default()
+    };
     assert!(matches!(empty.validate(), Err(PlanError::StepCount(0))));
     let huge = SweepPlan {
-        shape: Shape::Steps { from: 0.0, to: 1.0, count: 100_000 },
+        shape: Shape::Steps {
+            from: 0.0,
+            to: 1.0,
+            count: 100_000,
+        },
         ..SweepPlan::default()
     };
     assert!(matches!(huge.validate(), Err(PlanError::StepCount(_))));
-    let slew = SweepPlan { slew_per_s: Some(0.0), ..SweepPlan::default() };
+    let slew = SweepPlan {
+        slew_per_s: Some(0.0),
+        ..SweepPlan::default()
+    };
     assert!(matches!(slew.validate(), Err(PlanError::BadSlew(_))));
 }
 

@@ -73,7 +73,17 @@ Temperature (°C),Vibration (m/s²),Motor Current (A),Motor Voltage (V)"
     );
     let summary = std::fs::read_to_string(dir.path().join(SUMMARY_FILE)).expect("summary");
     let h: Vec<&str> = summary.lines().next().expect("header").split(',').collect();
-    assert_eq!(&h[..6], ["Step", "Direction", "Repeat", "ESC duty (%)", "Samples", "Time (s)"]);
+    assert_eq!(
+        &h[..6],
+        [
+            "Step",
+            "Direction",
+            "Repeat",
+            "ESC duty (%)",
+            "Samples",
+            "Time (s)"
+        ]
+    );
     assert_eq!(h[6], "Thrust (N)");
     assert_eq!(h[7], "Thrust std (N)");
     assert_eq!(h.last().copied(), Some("Motor Voltage std (V)"));
@@ -148,7 +158,9 @@ fn metadata_is_rewritten_with_the_outcome() {
     let rho = first["air"]["density_kg_m3"].as_f64().expect("density");
     assert!((rho - 100_000.0 / (287.058 * 293.15)).abs() < 1e-9);
     assert_eq!(first["plan"]["kind"], "steps");
-    m.outcome = OutcomeMeta::Aborted { why: "interrupted".into() };
+    m.outcome = OutcomeMeta::Aborted {
+        why: "interrupted".into(),
+    };
     m.finished = Some("2026-12-14T20:01:00.000Z".into());
     w.write_meta(&m).expect("rewrite");
     let back: RunMeta =

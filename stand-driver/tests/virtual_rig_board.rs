@@ -250,3 +250,23 @@ fn pwm_rig_arms_maps_throttle_to_duty_and_its_watchdog_disarms() {
     );
     assert_eq!(host.rig.bench().motor_current_a(), 0.0);
 }
+
+#[test]
+fn a_full_transmit_buffer_drops_samples_and_the_sequence_shows_the_gap() {
+    let mut cfg = RigConfig::preset("15x8", 1).expect("preset");
+    cfg.board.tx_buffer_bytes = 1000;
+    let mut host = Host::new(Rig::new(cfg));
+    host.request(RigRequest::Start);
+    // The host reads nothing for 100 ms: 100 samples, but only ~1000 bytes fit.
+    host.rig.advance(0.1);
+    let mut out = Vec::new();
+    host.rig.take_board_output(&mut out);
+    assert!(out.len() <= 1000);
+    host.absorb(&out);
+    let kept = host.samples.len();
+    assert!((5..50).contains(&kept), "{kept} lines kept");
+    assert_eq!(host.rig.board().dropped_samples() as usize, 101 - kept);
+    host.run(0.01, |_| {});
+    let gap = host.samples[kept].seq - host.samples[kept - 1].seq;
+    assert!(gap > 1, "the host sees the lost samples as a gap of {gap}");
+}

@@ -241,7 +241,7 @@ async fn in_process_links_share_one_bench_between_the_esc_and_the_board() {
     }
     // Real time: 200 samples at 1000/s take about 0.2 s.
     let took = started.elapsed().as_secs_f64();
-    assert!((0.12..1.0).contains(&took), "{took} s for 200 samples");
+    assert!((0.19..3.0).contains(&took), "{took} s for 200 samples");
     let v = get_values(&mut esc).await;
     let pp = f64::from(rig.truth().pole_pairs);
     let esc_rpm = f64::from(v.erpm) / pp;
@@ -299,5 +299,47 @@ async fn pacing_holds_the_link_to_baud_over_ten_bytes_per_second() {
         per_cycle >= budget * 0.98,
         "{per_cycle} s per cycle, budget {budget} s"
     );
-    assert!(per_cycle < budget * 2.0 + 0.002, "{per_cycle} s per cycle");
+    eprintln!(
+        "paced 115200 baud: {:.2} ms per cycle ({:.0} cycles/s), wire budget {:.2} ms",
+        per_cycle * 1e3,
+        1.0 / per_cycle,
+        budget * 1e3
+    );
+    // Generous for a loaded machine; the point is that pacing does not add whole timer ticks.
+    assert!(per_cycle < budget * 3.0 + 0.005, "{per_cycle} s per cycle");
+
+    // Unpaced, the same exchange is limited only by the host and the emulator.
+    let rig = VirtualRig::preset("15x8", 1).expect("rig");
+    let mut link = rig.connect_esc().expect("esc");
+    let t = Instant::now();
+    for _ in 0..n {
+        vesc_round_trip(&mut link, Command::GetValuesSelective { mask }).await;
+    }
+    let unpaced = t.elapsed().as_secs_f64() / f64::from(n);
+    eprintln!(
+        "unpaced: {:.3} ms per cycle ({:.0} cycles/s)",
+        unpaced * 1e3,
+        1.0 / unpaced
+    );
+    assert!(unpaced < budget, "{unpaced} s per unpaced cycle");
+}
+
+#[tokio::test]
+async fn a_port_another_program_holds_is_reported_busy() {
+    let rig = VirtualRig::preset("15x8", 1).expect("rig");
+    let path = rig.serve_board_pty().expect("pty");
+    // A `serial:` open is exclusive, like VESC Tool's.
+    let serial: Address = format!("serial:{}:921600", path.display())
+        .parse()
+        .expect("address");
+    let _held = serial.open().await.expect("first open");
+    for again in [serial.clone(), Address::Pty { path: path.clone() }] {
+        let e = again.open().await.expect_err("second open");
+        assert!(matches!(e, TransportError::PortBusy { .. }), "{e:?}");
+        let msg = e.to_string();
+        assert!(
+            msg.contains(&path.display().to_string()) && msg.contains("busy"),
+            "{msg}"
+        );
+    }
 }

@@ -396,12 +396,29 @@ impl Browser {
         .context("the rig did not report armed after confirming the dialog")
     }
 
+    /// Saves a PNG screenshot with the element matching `css` scrolled into view as
+    /// `<target>/screenshots/<name>.png`; returns its path.
+    pub async fn screenshot_at(&self, name: &str, css: &str) -> anyhow::Result<PathBuf> {
+        self.client
+            .execute(
+                "document.querySelector(arguments[0]).scrollIntoView({block: 'center'});",
+                vec![json!(css)],
+            )
+            .await
+            .with_context(|| format!("scrolling to `{css}`"))?;
+        self.save_png(name).await
+    }
+
     /// Saves a PNG screenshot of the top of the page as `<target>/screenshots/<name>.png`;
     /// returns its path.
     pub async fn screenshot(&self, name: &str) -> anyhow::Result<PathBuf> {
         self.client
             .execute("window.scrollTo(0, 0);", vec![])
             .await?;
+        self.save_png(name).await
+    }
+
+    async fn save_png(&self, name: &str) -> anyhow::Result<PathBuf> {
         let png = self.client.screenshot().await?;
         let dir = screenshot_dir();
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;

@@ -70,6 +70,9 @@ async fn a_case1_simulation_of_both_controllers_runs_from_the_altitude_page() ->
             summary.contains("20 runs") && summary.contains("converged"),
             "Monte Carlo summary: {summary}"
         );
+        browser
+            .screenshot_at("altitude-monte-carlo", "#envelope-chart")
+            .await?;
         assert!(browser.js_errors().await?.is_empty());
         anyhow::Ok(())
     }

@@ -104,3 +104,34 @@ async fn the_rig_page_plots_live_telemetry() -> anyhow::Result<()> {
     browser.finish().await;
     result
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn pages_fit_a_phone_width_without_sideways_scrolling() -> anyhow::Result<()> {
+    let Some(browser) = Browser::start().await? else {
+        return Ok(());
+    };
+    let server = TestServer::start().await?;
+    let result = async {
+        browser.client.set_window_size(420, 900).await?;
+        for page in ["rig", "sweep", "speed", "altitude"] {
+            browser.open(&server.url(&format!("/{page}"))).await?;
+            let overflow = browser
+                .client
+                .execute(
+                    "return document.documentElement.scrollWidth - document.documentElement.clientWidth;",
+                    vec![],
+                )
+                .await?;
+            assert!(
+                overflow.as_f64().is_some_and(|px| px <= 1.0),
+                "/{page} scrolls sideways by {overflow} px at 420 px"
+            );
+            assert!(browser.find("#estop").await?.is_displayed().await?);
+            browser.screenshot(&format!("{page}-narrow")).await?;
+        }
+        anyhow::Ok(())
+    }
+    .await;
+    browser.finish().await;
+    result
+}

@@ -1,5 +1,5 @@
-//! Driving the virtual rig from the dashboard: the e-stop (button and keyboard) and a
-//! speed-loop step test started from the speed page.
+//! Driving the virtual rig from the dashboard: the e-stop (button, Esc and Space) and
+//! speed-loop step tests started from the speed page.
 
 use std::time::Duration;
 
@@ -7,7 +7,7 @@ use serde_json::json;
 use thrustlab_tests::{Browser, TestServer};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn estop_button_and_esc_key_stop_the_motor_and_latch_a_cutoff() -> anyhow::Result<()> {
+async fn estop_button_esc_and_space_stop_the_motor_and_latch_a_cutoff() -> anyhow::Result<()> {
     let Some(browser) = Browser::start().await? else {
         return Ok(());
     };
@@ -15,9 +15,8 @@ async fn estop_button_and_esc_key_stop_the_motor_and_latch_a_cutoff() -> anyhow:
     let result = async {
         browser.open(&server.url("/rig")).await?;
         browser.arm_via_dialog().await?;
-        browser
-            .api("POST", "/api/rig/duty", Some(json!({"duty": 0.3})))
-            .await?;
+        browser.fill("#duty-input", "30").await?;
+        browser.click("#set-duty").await?;
         browser
             .wait_js(
                 "return Number(document.getElementById('speed-value').textContent) > 500;",
@@ -57,6 +56,22 @@ async fn estop_button_and_esc_key_stop_the_motor_and_latch_a_cutoff() -> anyhow:
             .await?;
         let rig = browser.api_get("/api/rig").await?;
         assert!(rig["cutoff"].is_object(), "Esc latched a cutoff: {rig}");
+
+        // So does Space outside a text field.
+        browser.click("#clear").await?;
+        browser
+            .wait_js(
+                "return document.getElementById('rig-status').textContent === 'disarmed';",
+                Duration::from_secs(5),
+            )
+            .await?;
+        browser.press(' ').await?;
+        browser
+            .wait_js(
+                "return document.getElementById('rig-status').textContent === 'CUT OFF';",
+                Duration::from_secs(5),
+            )
+            .await?;
         assert!(browser.js_errors().await?.is_empty());
         anyhow::Ok(())
     }
@@ -106,6 +121,28 @@ async fn a_speed_step_test_runs_from_the_speed_page() -> anyhow::Result<()> {
         assert!(rise > 0.0 && rise < 2.0, "rise time {rise} s");
         browser.wait_chart("disturbance-chart", Duration::from_secs(1)).await?;
         browser.screenshot("speed-step").await?;
+
+        // A second test (PID) lists both; ticking the first overlays it on the speed plot.
+        browser.select("#controller-kind", "pid").await?;
+        browser.click("#run-step").await?;
+        browser
+            .wait_js(
+                "return document.querySelectorAll('#history tbody tr').length === 2 && !document.getElementById('run-step').disabled;",
+                Duration::from_secs(60),
+            )
+            .await?;
+        browser
+            .click("#history tbody tr:last-child input[type=checkbox]")
+            .await?;
+        let overlaid = browser
+            .client
+            .execute(
+                "const c = window.__charts['speed-chart']; return c.has('test 1') && c.points('test 1').length > 100;",
+                vec![],
+            )
+            .await?;
+        assert_eq!(overlaid, json!(true), "test #1 overlaid on test #2");
+        browser.select("#controller-kind", "adrc").await?;
 
         // The gains go to the altitude page.
         browser.click("#send-to-altitude").await?;

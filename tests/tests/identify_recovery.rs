@@ -98,7 +98,6 @@ fn virtual_rig_sweeps_recover_c_th_inside_the_interval() {
         cover_t += usize::from(fit.thrust.k.covers(truth.k_t));
         cover_q += usize::from(fit.torque.expect("torque").k.covers(truth.k_q));
     }
-    eprintln!("DBG {cover_t} {cover_q}");
     assert!(cover_t >= 51, "thrust coverage {cover_t}/60");
     assert!(cover_q >= 51, "torque coverage {cover_q}/60");
 }
@@ -114,7 +113,6 @@ fn realistic_sensors_bias_c_th_by_less_than_their_creep_and_drift() {
         let truth = &bench.config().propeller;
         let fit = fit_propeller(&ds, None).expect("fit");
         let rel = (fit.thrust.k.value - truth.k_t).abs() / truth.k_t;
-        eprintln!("DBG {preset} {rel:e}");
         assert!(rel < 3e-3, "{preset}: k_t off by {rel:e}");
         // Steady state from ESC telemetry: U = R_a I + K_e ω is exact at steady state.
         let m = fit_motor(&ds, &MotorFitOptions::default());

@@ -9,6 +9,17 @@
 //! [`asset`]. Pages receive what the server knows up front in a [`PageContext`] and fetch
 //! everything else from the JSON API (`/api/...`) with same-origin `fetch` and the
 //! `/api/stream` Server-Sent Events.
+//!
+//! Conventions the browser tests (`tests/tests/browser_*.rs`) rely on:
+//! * every page has the fixed `#estop` button; Esc (always) and Space (outside text
+//!   fields) post `/api/rig/estop`; the status bar (`#rig-status`: `armed`, `disarmed` or
+//!   `CUT OFF`, `#arm` → confirmation dialog → `#arm-confirm`, `#disarm`, `#clear`) is on
+//!   every page, so the rig can be armed from the page that runs a job;
+//! * uncaught script errors are collected in `window.__errors`;
+//! * every chart is an `<svg>` drawn by `static/chart.js` that carries `data-points="N"`
+//!   (finite points drawn over all its series) once it has data, and is reachable as
+//!   `window.__charts[id]` (`last(series)`, `points(series)`, `has(series)`);
+//! * API errors are shown in `#error-banner` and next to the control that caused them.
 
 mod assets;
 mod pages;

@@ -126,6 +126,20 @@ mod tests {
     }
 
     #[test]
+    fn every_script_and_stylesheet_a_page_loads_is_served() {
+        for name in PAGES {
+            let html = render(name);
+            for part in html.split("\"/static/").skip(1) {
+                let path = part.split('"').next().unwrap_or_default();
+                assert!(
+                    crate::asset(path).is_some(),
+                    "{name} loads missing /static/{path}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn the_rig_label_is_html_escaped() {
         let html = render("rig");
         assert!(html.contains("virtual &#60;&#38;&#62;") || html.contains("virtual &lt;&amp;&gt;"));

@@ -42,20 +42,42 @@
     return body;
   }
 
+  // Names of the simulation's figures of merit (control/src/scenario.rs `Metrics`), with units.
   const METRIC_NAMES = {
-    mean_abs_error_m: 'mean |error| (m)',
-    rms_error_m: 'RMS error (m)',
-    max_abs_error_m: 'max |error| (m)',
+    mean_abs_error_m: 'mean |z − r| (m)',
+    mean_error_m: 'mean z − r (m)',
+    rms_error_m: 'RMS z − r (m)',
+    max_abs_error_m: 'max |z − r| after the first disturbance (m)',
     converge_time_s: 'convergence time (s)',
+    recovery_time_s: 'recovery time (s)',
+    iae_m_s: 'IAE ∫|e| dt (m·s)',
+    itae_m_s2: 'ITAE ∫t|e| dt (m·s²)',
+    control_effort_n_s: 'control effort ∫|F_ref| dt (N·s)',
+    total_variation_n: 'thrust demand total variation (N)',
+    energy_j: 'electrical energy (J)',
+    saturation_time_s: 'time at a voltage limit (s)',
+    observer_altitude_rms_m: 'observer RMS ẑ − z (m)',
+    observer_disturbance_rms_m_s2: 'observer RMS f̂ − f (m/s²)',
+    observer_disturbance_final_m_s2: 'observer final |f̂ − f| (m/s²)',
+    diverged: 'diverged',
   };
+  // Metrics whose null means "never happened" rather than "does not apply".
+  const NULL_MEANS_NOT_REACHED = new Set(['converge_time_s', 'recovery_time_s']);
 
   function metricLabel(key) {
     if (METRIC_NAMES[key]) return METRIC_NAMES[key];
-    const units = [['_m', 'm'], ['_s', 's'], ['_n', 'N'], ['_pct', '%'], ['_mps', 'm/s']];
+    const units = [['_m_s2', 'm/s²'], ['_m_s', 'm·s'], ['_n_s', 'N·s'], ['_m', 'm'], ['_s', 's'], ['_n', 'N'], ['_j', 'J'], ['_pct', '%']];
     for (const [suffix, unit] of units) {
       if (key.endsWith(suffix)) return `${key.slice(0, -suffix.length).replace(/_/g, ' ')} (${unit})`;
     }
     return key.replace(/_/g, ' ');
+  }
+
+  function metricValue(key, v) {
+    if (typeof v === 'number') return sig(v);
+    if (typeof v === 'boolean') return v ? 'yes' : 'no';
+    if (v == null) return NULL_MEANS_NOT_REACHED.has(key) ? 'not reached' : 'n/a';
+    return String(v);
   }
 
   function showResult(result) {
@@ -107,7 +129,7 @@
         const td = tr.insertCell();
         td.dataset.controller = n;
         td.dataset.metric = k;
-        td.textContent = typeof v === 'number' ? sig(v) : v == null ? 'not reached' : String(v);
+        td.textContent = metricValue(k, v);
       }
     }
     showMonteCarlo(result.monte_carlo);
@@ -115,40 +137,50 @@
 
   function showMonteCarlo(mc) {
     env.clear();
+    const box = $('mc-summary');
+    const table = $('mc-table');
+    table.hidden = true;
     if (!mc) {
-      TL.setText('mc-summary', 'No Monte Carlo runs (set runs > 0).');
+      box.textContent = 'No Monte Carlo runs (set runs > 0).';
       return;
     }
     // Per controller when the server splits them, else the one summary at the top level.
     const per = mc.controllers && typeof mc.controllers === 'object' ? Object.entries(mc.controllers) : [['', mc]];
-    const lines = [];
+    const head = table.tHead.rows[0];
+    head.replaceChildren();
+    for (const h of ['metric: p50 [p5, p95]', ...per.map(([n]) => LABELS[n] || n || 'all')]) {
+      const th = document.createElement('th');
+      th.textContent = h;
+      head.appendChild(th);
+    }
+    const body = table.tBodies[0];
+    body.replaceChildren();
+    const converged = [];
+    const keys = [];
     for (const [name, c] of per) {
       const e = (c && c.envelope) || {};
       const color = COLORS[name] || '#0b63c5';
       const label = LABELS[name] || name;
-      env.setBand(`${label} p5–p95`.trim(), e.t_s || [], e.p5_m || [], e.p95_m || [], { color });
+      env.setBand(`${label} 5–95 %`.trim(), e.t_s || [], e.p5_m || [], e.p95_m || [], { color });
       env.addSeries(`${name}-median`, { color, label: `${label} median`.trim() });
       env.setData(`${name}-median`, e.t_s || [], e.p50_m || []);
-      const parts = [];
-      if (typeof c.converged_fraction === 'number') parts.push(`converged ${fmt(c.converged_fraction * 100, 1)} %`);
-      for (const [k, v] of Object.entries(c.percentiles || {})) {
-        if (typeof v === 'number') parts.push(`${metricLabel(k)} ${sig(v)}`);
-        else if (v && typeof v === 'object') {
-          parts.push(`${metricLabel(k)}: ${['p5', 'p50', 'p95'].filter((p) => typeof v[p] === 'number').map((p) => `${p} ${sig(v[p])}`).join(', ')}`);
-        }
+      if (typeof c.converged_fraction === 'number') converged.push(`${label || 'all'} ${fmt(c.converged_fraction * 100, 1)} %`);
+      for (const k of Object.keys(c.percentiles || {})) if (!keys.includes(k)) keys.push(k);
+    }
+    for (const k of keys) {
+      const tr = body.insertRow();
+      const th = document.createElement('th');
+      th.textContent = metricLabel(k);
+      tr.appendChild(th);
+      for (const [, c] of per) {
+        const v = (c.percentiles || {})[k];
+        tr.insertCell().textContent = v && typeof v === 'object'
+          ? `${sig(v.p50)} [${sig(v.p5)}, ${sig(v.p95)}]`
+          : metricValue(k, v);
       }
-      lines.push(`${label ? label + ': ' : ''}${parts.join(' · ')}`);
     }
-    const box = $('mc-summary');
-    box.replaceChildren();
-    const head = document.createElement('div');
-    head.textContent = `${mc.runs || ''} runs${mc.seed != null ? `, seed ${mc.seed}` : ''}`;
-    box.appendChild(head);
-    for (const line of lines) {
-      const div = document.createElement('div');
-      div.textContent = line;
-      box.appendChild(div);
-    }
+    table.hidden = keys.length === 0;
+    box.textContent = `${mc.runs || ''} runs${mc.seed != null ? `, seed ${mc.seed}` : ''} (k_t, k_q ±20 %); converged: ${converged.join(', ') || '–'}`;
   }
 
   $('sim-form').addEventListener('submit', async (e) => {
@@ -161,12 +193,25 @@
       return;
     }
     $('run-sim').disabled = true;
-    $('sim-progress').value = 0;
     TL.setText('sim-status', 'starting…');
     try {
       const started = await api('POST', '/api/simulations', body);
       TL.clearError('sim-status');
-      const final = await TL.watchJob('/api/simulations', started.id, (j) => {
+      await follow(started.id);
+    } catch (err) {
+      TL.showError(err, 'sim-status');
+      $('run-sim').disabled = false;
+    }
+  });
+
+  /** Follows simulation `id` to its end and shows the result. */
+  async function follow(id) {
+    $('run-sim').disabled = true;
+    $('sim-progress').value = 0;
+    running = id;
+    $('cancel-sim').disabled = false;
+    try {
+      const final = await TL.watchJob('/api/simulations', id, (j) => {
         $('sim-progress').value = typeof j.progress === 'number' ? j.progress : 0;
         TL.setText('sim-status', `simulation ${j.id}: ${j.status}${typeof j.progress === 'number' ? ` (${fmt(j.progress * 100, 0)} %)` : ''}`);
       });
@@ -179,7 +224,21 @@
     } catch (err) {
       TL.showError(err, 'sim-status');
     } finally {
+      running = null;
       $('run-sim').disabled = false;
+      $('cancel-sim').disabled = true;
+    }
+  }
+
+  let running = null;
+  $('cancel-sim').addEventListener('click', async () => {
+    if (!running) return;
+    try {
+      await api('DELETE', `/api/simulations/${encodeURIComponent(running)}`);
+    } catch (err) {
+      TL.showError(err);
     }
   });
+
+  TL.liveJob('simulation').then((id) => { if (id) follow(id); });
 })();

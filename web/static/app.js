@@ -350,7 +350,18 @@ const TL = (() => {
     });
   }
 
+  /** The id of a live (queued or running) job of `kind` on the server, or null. */
+  async function liveJob(kind) {
+    try {
+      const jobs = (await api('GET', '/api/jobs')) || [];
+      const j = jobs.find((x) => x.kind === kind && (x.status === 'queued' || x.status === 'running'));
+      return j ? j.id : null;
+    } catch (_) {
+      return null;
+    }
+  }
+
   document.addEventListener('DOMContentLoaded', wire);
 
-  return { api, ApiError, $, setText, showError, clearError, fmt, sig, num, on, refreshRig, watchJob, estop };
+  return { api, ApiError, $, setText, showError, clearError, fmt, sig, num, on, refreshRig, watchJob, liveJob, estop };
 })();

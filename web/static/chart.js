@@ -141,10 +141,11 @@ const TLChart = (() => {
       const w = measured > 50 ? measured : this.opts.width;
       const h = this.opts.height;
       const legend = this.legendItems().length > 0;
-      if (this.size && this.size.w === w && this.size.h === h && this.size.legend === legend) return;
+      if (this.size && this.size.w === w && this.size.h === h && this.size.legend === legend && !this.legendDirty) return;
       this.size = { w, h, legend };
-      this.legendDirty = true;
-      this.m = { l: 62, r: 14, t: (this.opts.title ? 28 : 10) + (legend ? 20 : 0) + 8, b: 44 };
+      this.m = { l: 62, r: 14, t: 0, b: 44 };
+      const rows = this.renderLegend();
+      this.m.t = (this.opts.title ? 28 : 10) + rows * 16 + (rows ? 6 : 0) + 8;
       const { l, r, t, b } = this.m;
       this.svg.setAttribute('viewBox', `0 0 ${w} ${h}`);
       this.svg.setAttribute('height', h);
@@ -368,17 +369,27 @@ const TLChart = (() => {
       this.legendDirty = false;
       this.gLegend.replaceChildren();
       const items = this.legendItems();
-      if (items.length === 0) return;
-      // Right-aligned row of its own between the title and the plot frame.
-      let x = this.size.w - this.m.r;
-      const y = this.m.t - 12;
+      let rows = items.length ? 1 : 0;
+      // Right-aligned rows of their own between the title and the plot frame; an item that
+      // does not fit starts a new row.
+      const right = this.size.w - this.m.r;
+      const left = this.m.l;
+      let x = right;
+      let y = (this.opts.title ? 28 : 10) + 6;
       for (const it of items.reverse()) {
         const g = el('g', {}, this.gLegend);
         const text = el('text', { y: y + 4, class: 'legend-text', 'text-anchor': 'end', x }, g);
         text.textContent = it.label;
         const measured = typeof text.getComputedTextLength === 'function' ? text.getComputedTextLength() : 0;
-        const tw = (measured > 0 ? measured : 6.5 * it.label.length) + 6;
-        x -= tw;
+        const width = (measured > 0 ? measured : 6.5 * it.label.length) + 6 + 22;
+        if (x - width < left && x !== right) {
+          rows += 1;
+          x = right;
+          y += 16;
+          text.setAttribute('x', x);
+          text.setAttribute('y', y + 4);
+        }
+        x -= width - 22;
         if (it.kind === 'band') {
           el('rect', { x: x - 16, y: y - 5, width: 16, height: 10, fill: it.color, 'fill-opacity': 0.3 }, g);
         } else if (it.kind === 'points') {
@@ -389,6 +400,7 @@ const TLChart = (() => {
         }
         x -= 28;
       }
+      return rows;
     }
 
     render() {
@@ -397,7 +409,6 @@ const TLChart = (() => {
       const { l, r, t, b } = this.m;
       const pw = w - l - r;
       const ph = h - t - b;
-      if (this.legendDirty) this.renderLegend();
       const ext = this.extents();
       let count = 0;
       if (!ext) {
@@ -468,8 +479,13 @@ const TLChart = (() => {
         if (s.path) s.path.setAttribute('d', parts.join(''));
         for (let i = dots; i < s.circles.length; i++) s.circles[i].setAttribute('display', 'none');
       }
-      if (count > 0) this.svg.setAttribute('data-points', String(count));
-      else this.svg.removeAttribute('data-points');
+      if (count > 0) {
+        this.svg.setAttribute('data-points', String(count));
+        this.emptyEl.setAttribute('display', 'none');
+      } else {
+        this.svg.removeAttribute('data-points');
+        this.emptyEl.removeAttribute('display');
+      }
     }
   }
 

@@ -46,6 +46,35 @@
     setText('rate-value', String(arrivals.length));
   });
 
+  // Manual duty (armed, no job running); the server checks both and says why not.
+  async function setDuty(duty) {
+    try {
+      await TL.api('POST', '/api/rig/duty', { duty });
+      TL.clearError();
+    } catch (e) {
+      TL.showError(e);
+    }
+  }
+  $('duty-form').addEventListener('submit', (e) => {
+    e.preventDefault();
+    let pct;
+    try {
+      pct = TL.num('duty-input');
+    } catch (err) {
+      TL.showError(err);
+      return;
+    }
+    if (pct < 0 || pct > 100) {
+      TL.showError(new Error('manual duty must be 0…100 %'));
+      return;
+    }
+    setDuty(pct / 100);
+  });
+  $('zero-duty').addEventListener('click', () => {
+    $('duty-input').value = '0';
+    setDuty(0);
+  });
+
   $('tare').addEventListener('click', async () => {
     try {
       await TL.api('POST', '/api/rig/tare', {});

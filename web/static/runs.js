@@ -15,23 +15,17 @@
     return a;
   }
 
-  /** File names from a run's metadata (`files` as names or as objects with a name). */
+  /** File names of a run: `files` (names or {name}) or `downloads` ({name, url}). */
   function fileNames(meta) {
-    const files = (meta && (meta.files || (meta.metadata && meta.metadata.files))) || [];
-    return files.map((f) => (typeof f === 'string' ? f : f && f.name)).filter(Boolean);
+    const files = (meta && (meta.files || meta.downloads)) || [];
+    return Array.isArray(files) ? files.map((f) => (typeof f === 'string' ? f : f && f.name)).filter(Boolean) : [];
   }
 
-  async function fillFiles(run, td) {
-    try {
-      const meta = await api('GET', `/api/runs/${encodeURIComponent(run.id)}`);
-      const names = fileNames(meta);
-      td.replaceChildren(link(`/api/runs/${encodeURIComponent(run.id)}`, 'metadata (JSON)'));
-      for (const n of names) {
-        td.append(' · ', link(`/api/runs/${encodeURIComponent(run.id)}/files/${encodeURIComponent(n)}`, n, true));
-      }
-    } catch (e) {
-      td.textContent = e.message;
-      td.classList.add('error-text');
+  function fillFiles(run, td) {
+    const base = `/api/runs/${encodeURIComponent(run.id)}`;
+    td.replaceChildren(link(base, 'metadata (JSON)'));
+    for (const n of fileNames(run)) {
+      td.append(' · ', link(`${base}/files/${encodeURIComponent(n)}`, n, true));
     }
   }
 
@@ -54,11 +48,11 @@
       tr.id = `run-${r.id}`;
       if (r.id === highlight) tr.classList.add('highlight');
       tr.insertCell().textContent = r.created ? new Date(r.created).toLocaleString() : '–';
-      tr.insertCell().textContent = KIND[r.kind] || r.kind;
+      const kind = KIND[r.kind] || r.kind;
+      tr.insertCell().textContent = r.status && r.status !== 'done' ? `${kind} (${r.status})` : kind;
       tr.insertCell().textContent = r.label || '';
       tr.insertCell().textContent = typeof r.prop === 'string' ? r.prop : r.prop == null ? '–' : JSON.stringify(r.prop);
       const files = tr.insertCell();
-      files.textContent = '…';
       fillFiles(r, files);
       const del = document.createElement('button');
       del.type = 'button';

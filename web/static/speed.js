@@ -122,28 +122,63 @@
       return;
     }
     $('run-step').disabled = true;
-    $('speed-progress').value = 0;
     try {
       const started = await api('POST', '/api/speed-tests', body);
       TL.clearError('speed-status');
-      const final = await TL.watchJob('/api/speed-tests', started.id, (j) => {
+      await follow(started.id, body);
+    } catch (err) {
+      TL.showError(err, 'speed-status');
+      $('run-step').disabled = false;
+    }
+  });
+
+  /** Follows speed test `id` (asked for with `body`) to its end and shows the result. */
+  async function follow(id, body) {
+    $('run-step').disabled = true;
+    $('speed-progress').value = 0;
+    running = id;
+    $('cancel-step').disabled = false;
+    try {
+      const final = await TL.watchJob('/api/speed-tests', id, (j) => {
         $('speed-progress').value = typeof j.progress === 'number' ? j.progress : 0;
         TL.setText('speed-status', `test ${j.id}: ${j.status}${j.message ? ' – ' + j.message : ''}`);
       });
       if (final.status !== 'done' || !final.result) {
-        throw new Error(`speed test ${final.status}: ${final.message || 'no result'}`);
+        throw new Error(`speed test ${final.status}: ${final.message || (final.result && final.result.outcome) || 'no result'}`);
       }
       $('speed-progress').value = 1;
-      const test = { n: history.length + 1, request: body, result: final.result, shown: false };
+      const r = final.result;
+      // After a reload only the server knows what was asked: rebuild it from the result.
+      const request = body || {
+        controller: (r.gains && r.gains.controller) || 'adrc',
+        adrc: r.gains || {},
+        pid: r.gains || {},
+        step: r.step || {},
+      };
+      const test = { n: history.length + 1, request, result: r, shown: false };
       history.push(test);
-      TL.setText('speed-status', `test #${test.n} done`);
+      TL.setText('speed-status', `test #${test.n} done${r.outcome ? ` (${r.outcome})` : ''}`);
       showResult(test);
     } catch (err) {
       TL.showError(err, 'speed-status');
     } finally {
+      running = null;
       $('run-step').disabled = false;
+      $('cancel-step').disabled = true;
+    }
+  }
+
+  let running = null;
+  $('cancel-step').addEventListener('click', async () => {
+    if (!running) return;
+    try {
+      await api('DELETE', `/api/speed-tests/${encodeURIComponent(running)}`);
+    } catch (err) {
+      TL.showError(err);
     }
   });
+
+  TL.liveJob('speed_test').then((id) => { if (id) follow(id, null); });
 
   $('send-to-altitude').addEventListener('click', () => {
     let gains;

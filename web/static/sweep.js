@@ -87,22 +87,34 @@
       TL.showError(err, 'sweep-status');
       return;
     }
+    $('start-sweep').disabled = true;
+    try {
+      const started = await api('POST', '/api/sweeps', body);
+      TL.clearError('sweep-status');
+      await follow(started.id);
+    } catch (err) {
+      TL.showError(err, 'sweep-status');
+      $('start-sweep').disabled = false;
+    }
+  });
+
+  /** Follows sweep `id` to its end: progress, live samples, then the step table. */
+  async function follow(id) {
     chart.clear();
     chart.addSeries('live', { kind: 'points', color: '#9aa9b8', radius: 2, label: 'live samples' });
     $('sweep-results').tBodies[0].replaceChildren();
     $('sweep-run-link').replaceChildren();
     $('start-sweep').disabled = true;
+    job = id;
+    $('cancel-sweep').disabled = false;
+    showJob({ id, status: 'queued', progress: 0 });
     try {
-      const started = await api('POST', '/api/sweeps', body);
-      TL.clearError('sweep-status');
-      job = started.id;
-      $('cancel-sweep').disabled = false;
-      showJob({ ...started, progress: 0 });
-      const final = await TL.watchJob('/api/sweeps', job, showJob);
+      const final = await TL.watchJob('/api/sweeps', id, showJob);
       showJob(final);
-      if (final.status === 'done') showResult(final.result);
-      else if (final.result) showResult(final.result);
-      if (final.status === 'failed') TL.showError(new Error(`sweep failed: ${final.message || (final.result && final.result.outcome) || 'see the server log'}`), 'sweep-status');
+      if (final.result) showResult(final.result);
+      if (final.status === 'failed') {
+        TL.showError(new Error(`sweep failed: ${final.message || (final.result && final.result.outcome) || 'see the server log'}`), 'sweep-status');
+      }
     } catch (err) {
       TL.showError(err, 'sweep-status');
     } finally {
@@ -110,7 +122,10 @@
       $('start-sweep').disabled = false;
       $('cancel-sweep').disabled = true;
     }
-  });
+  }
+
+  // A sweep started before a reload is still running on the server: follow it again.
+  TL.liveJob('sweep').then((id) => { if (id) follow(id); });
 
   $('cancel-sweep').addEventListener('click', async () => {
     if (!job) return;

@@ -183,12 +183,14 @@ macro_rules! ladrc_common {
             self.core.u_prev
         }
 
-        /// Restarts at output `y`: estimates `[y, 0, …]`, last `u` zero, reference shaping
-        /// restarted at the next reference.
+        /// Restarts at output `y`: estimates `[y, 0, …]`, last `u` zero, shaped reference
+        /// at `y` (so a reference step after a reset is shaped; a controller never reset
+        /// starts its shaped reference at the first reference).
         pub fn reset(&mut self, y: f64) {
             let shaping = self.options.reference;
             self.core.reset(y);
             self.core.shaper = Shaper::new(shaping, self.core.params.dt);
+            self.core.shaper.reset(y);
         }
 
         /// Sets the whole observer state and the last `u` the observer saw (without any

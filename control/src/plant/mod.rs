@@ -42,6 +42,10 @@ pub struct Plant {
     motor: DiscreteMotor,
     dt: f64,
     state: PlantState,
+    /// Thrust constant of each rotor's propeller, N/(rad/s)².
+    k_t: [f64; MAX_ROTORS],
+    /// Drag-torque constant of each rotor's propeller, N·m/(rad/s)².
+    k_q: [f64; MAX_ROTORS],
     /// Armature voltage applied over the last step, per rotor, V.
     applied_v: [f64; MAX_ROTORS],
     /// Bus voltage over the last step, V.
@@ -66,15 +70,23 @@ impl Plant {
             z: z0,
             ..PlantState::default()
         };
-        let w = params
-            .propeller
-            .speed_for_thrust(params.hover_thrust_per_rotor_n());
-        let p = &params.motor;
-        let current = (params.propeller.torque(w) + p.b * w + p.friction(w)) / p.k_t;
-        for m in state.motors.iter_mut().take(params.rotors) {
-            *m = MotorState { current, omega: w };
+        let mut k_t = [0.0; MAX_ROTORS];
+        let mut k_q = [0.0; MAX_ROTORS];
+        for i in 0..params.rotors {
+            let [st, sq] = params.rotor_scale.get(i).copied().unwrap_or([1.0, 1.0]);
+            positive("rotor_scale (k_t)", st)?;
+            positive("rotor_scale (k_q)", sq)?;
+            k_t[i] = params.propeller.k_t * st;
+            k_q[i] = params.propeller.k_q * sq;
+            // Each rotor at the speed that gives its share of the weight.
+            let w = (params.hover_thrust_per_rotor_n() / k_t[i]).sqrt();
+            let p = &params.motor;
+            let current = (k_q[i] * w * w + p.b * w + p.friction(w)) / p.k_t;
+            state.motors[i] = MotorState { current, omega: w };
         }
         Ok(Self {
+            k_t,
+            k_q,
             bus_v: params.battery_v,
             params,
             motor,
@@ -109,13 +121,13 @@ impl Plant {
         &self.applied_v[..self.params.rotors]
     }
 
-    /// Thrust of one rotor at speed `omega` with climb speed through the air `v_rel = ż − w`.
-    pub fn rotor_thrust(&self, omega: f64, v_rel: f64) -> f64 {
-        let prop = &self.params.propeller;
+    /// Thrust of rotor `i` at speed `omega` with climb speed through the air `v_rel = ż − w`.
+    pub fn rotor_thrust(&self, i: usize, omega: f64, v_rel: f64) -> f64 {
+        let k_t = self.k_t[i];
         let w = omega.max(0.0);
         // k_T ω² (1 − k V/(ω p/2π)) = k_T ω² − k_T k ω V 2π/p; thrust stays ≥ 0.
-        let drop = self.params.k_axial * prop.k_t * w * v_rel * 2.0 * PI / prop.pitch_m;
-        (prop.thrust(w) - drop).max(0.0)
+        let drop = self.params.k_axial * k_t * w * v_rel * 2.0 * PI / self.params.propeller.pitch_m;
+        (k_t * w * w - drop).max(0.0)
     }
 
     /// Total rotor thrust now, N, in wind `w` (m/s, upwards).
@@ -123,7 +135,8 @@ impl Plant {
         let v_rel = self.state.vz - wind;
         self.state.motors[..self.params.rotors]
             .iter()
-            .map(|m| self.rotor_thrust(m.omega, v_rel))
+            .enumerate()
+            .map(|(i, m)| self.rotor_thrust(i, m.omega, v_rel))
             .sum()
     }
 
@@ -147,14 +160,14 @@ impl Plant {
         self.bus_v =
             (self.params.battery_v - self.params.battery_r_ohm * total_current.max(0.0)).max(0.0);
         let acc = self.acceleration(wind);
-        let prop = &self.params.propeller;
         let mut power = 0.0;
         for i in 0..n {
             let ua = u.get(i).copied().unwrap_or(0.0).clamp(0.0, self.bus_v);
             self.applied_v[i] = ua;
             let before = self.state.motors[i].current;
+            let k_q = self.k_q[i];
             self.motor
-                .step(&mut self.state.motors[i], ua, |w| prop.torque(w));
+                .step(&mut self.state.motors[i], ua, |w| k_q * w * w.abs());
             power += ua * 0.5 * (before + self.state.motors[i].current);
         }
         let s = &mut self.state;
@@ -165,5 +178,50 @@ impl Plant {
             s.vz = s.vz.max(0.0);
         }
         power
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn starts_in_hover_equilibrium() {
+        let v = VehicleParams::preset("demonstrator").expect("preset");
+        let p = Plant::new(v, 1e-3, 100.0).expect("valid");
+        assert!(p.acceleration(0.0).abs() < 1e-9, "{}", p.acceleration(0.0));
+    }
+
+    #[test]
+    fn an_updraft_lifts_through_drag_and_inflow() {
+        let v = VehicleParams::preset("demonstrator").expect("preset");
+        let p = Plant::new(v.clone(), 1e-3, 100.0).expect("valid");
+        assert!(p.drag(3.0) > 0.0 && p.drag(-3.0) < 0.0);
+        assert!(p.total_thrust(3.0) > p.total_thrust(0.0));
+        // Without inflow effect only drag remains: ½ρC_dA w².
+        let mut calm = v;
+        calm.k_axial = 0.0;
+        let q = Plant::new(calm, 1e-3, 100.0).expect("valid");
+        let want = 0.5 * 1.225 * 0.30 * 9.0 / 11.5;
+        assert!((q.acceleration(3.0) - want).abs() < 1e-9);
+    }
+
+    #[test]
+    fn armature_voltage_is_limited_by_the_battery_and_the_ground_holds() {
+        let v = VehicleParams::preset("small-quad").expect("preset");
+        let mut p = Plant::new(v, 1e-3, 0.0).expect("valid");
+        p.step(&[100.0, 100.0, -5.0, 10.0], 0.0);
+        assert_eq!(p.applied_voltages(), &[22.2, 22.2, 0.0, 10.0]);
+        let mut p = Plant::new(
+            VehicleParams::preset("small-quad").expect("preset"),
+            1e-3,
+            0.0,
+        )
+        .expect("valid");
+        for _ in 0..100 {
+            p.step(&[0.0; 4], 0.0);
+        }
+        assert_eq!(p.state().z, 0.0);
+        assert!(p.state().vz >= 0.0);
     }
 }

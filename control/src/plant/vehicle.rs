@@ -35,6 +35,10 @@ pub struct VehicleParams {
     /// thrust vanishes at the geometric pitch speed; 0 disables the effect.
     #[serde(default = "default_k_axial")]
     pub k_axial: f64,
+    /// Per-rotor factors `[k_T, k_Q]` on the propeller's constants (manufacturing spread);
+    /// missing rotors are nominal.
+    #[serde(default)]
+    pub rotor_scale: Vec<[f64; 2]>,
 }
 
 fn default_rho() -> f64 {
@@ -83,7 +87,19 @@ impl VehicleParams {
             drag_area_m2: drag,
             rho_kg_m3: RHO_STD,
             k_axial: default_k_axial(),
+            rotor_scale: Vec::new(),
         })
+    }
+
+    /// The same vehicle with the identified propeller (and motor, when the file has one)
+    /// of a `thrustlab identify` parameter file.
+    pub fn with_identified(mut self, p: &identify::params::Params) -> Result<Self, ControlError> {
+        self.propeller = p.propeller.clone();
+        if let Some(m) = &p.motor {
+            self.motor = m.clone();
+        }
+        self.validate()?;
+        Ok(self)
     }
 
     /// Checks that every number is physical.

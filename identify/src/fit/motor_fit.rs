@@ -348,6 +348,8 @@ impl Map {
 /// Physical parameter vector: `[r_a, k_e, j, b, t_f, k_q, l_a]`.
 type Phys = [f64; 7];
 const NAMES: [&str; 7] = ["r_a", "k_e", "j", "b", "t_f", "k_q", "l_a"];
+/// Typical magnitudes of the parameters (scales for the LM coordinates of B, T_f, k_q).
+const TYPICAL: Phys = [0.1, 0.02, 1e-3, 1e-5, 1e-2, 1e-6, 1e-4];
 
 fn simulate(p: &Phys, s: &TimeSeries) -> (Vec<f64>, Vec<f64>) {
     let dt = s.sample_period();
@@ -390,24 +392,22 @@ fn initial_guess(steps: &[TimeSeries]) -> Result<Phys, FitError> {
     }
     let e = least_squares("step tests: U = R I + K_e ω", &[&i, &w], &u)?;
     let (r, ke) = (e.coef[0].abs().max(1e-4), e.coef[1].abs().max(1e-4));
-    let (mut dw, mut ti, mut om, mut om2, mut ones) = (vec![], vec![], vec![], vec![], vec![]);
+    // K_t I = J ω̇ + B ω + T_f sign ω + k_q ω|ω|  →  regress K_e I on those four columns.
+    let (mut dw, mut ti, mut om, mut sign, mut om2) = (vec![], vec![], vec![], vec![], vec![]);
     for s in steps {
         let dt = s.sample_period();
         for k in 1..s.t_s.len().saturating_sub(1) {
+            let wk = s.speed_rad_s[k];
             dw.push((s.speed_rad_s[k + 1] - s.speed_rad_s[k - 1]) / (2.0 * dt));
             ti.push(ke * s.current_a[k]);
-            let wk = s.speed_rad_s[k];
-            om.push(-wk);
-            om2.push(-wk * wk.abs());
-            ones.push(-wk.signum());
+            om.push(wk);
+            sign.push(wk.signum());
+            om2.push(wk * wk.abs());
         }
     }
-    // K_t I = J ω̇ + B ω + T_f + k_q ω²  →  regress K_t I on (ω̇, ω, sign ω, ω²).
-    let neg = |v: &[f64]| v.iter().map(|x| -x).collect::<Vec<f64>>();
-    let (om, om2, ones) = (neg(&om), neg(&om2), neg(&ones));
     let m = least_squares(
         "step tests: K_t I = J ω̇ + B ω + T_f + k_q ω²",
-        &[&dw, &om, &ones, &om2],
+        &[&dw, &om, &sign, &om2],
         &ti,
     )?;
     let dt = steps[0].sample_period();
@@ -536,10 +536,11 @@ pub fn fit_dynamics(
         let maps: Vec<Map> = free
             .iter()
             .map(|&k| match k {
+                // B, T_f, k_q may be zero: scaled by their guess, else a typical size.
                 3..=5 => Map::Linear(if fixed[k].abs() > 0.0 {
                     fixed[k].abs()
                 } else {
-                    [0.0, 0.0, 0.0, 1e-5, 1e-2, 1e-7][k]
+                    TYPICAL[k]
                 }),
                 _ => Map::Log,
             })

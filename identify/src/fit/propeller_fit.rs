@@ -73,7 +73,11 @@ impl OriginFit {
 /// residual order is speed order for the runs test.
 pub fn fit_origin(what: &str, speeds_rad_s: &[f64], y: &[f64]) -> Result<OriginFit, FitError> {
     // Pairs beyond the shorter of the two slices are ignored.
-    let mut pairs: Vec<(f64, f64)> = speeds_rad_s.iter().copied().zip(y.iter().copied()).collect();
+    let mut pairs: Vec<(f64, f64)> = speeds_rad_s
+        .iter()
+        .copied()
+        .zip(y.iter().copied())
+        .collect();
     if !pairs.is_sorted_by(|a, b| a.0 <= b.0) {
         pairs.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
     }

@@ -24,7 +24,7 @@ use crate::units::rpm_to_rad_s;
 #[derive(Debug, thiserror::Error)]
 pub enum ImportError {
     /// The file could not be read.
-    #[error("{file}: cannot read: {source}")]
+    #[error("{}: cannot read: {source}", file.display())]
     Io {
         /// The file.
         file: PathBuf,
@@ -32,7 +32,7 @@ pub enum ImportError {
         source: std::io::Error,
     },
     /// A cell did not hold what its column needs.
-    #[error("{file}:{line}: column {column} (`{header}`): expected {expected}, found `{found}`")]
+    #[error("{}:{line}: column {column} (`{header}`): expected {expected}, found `{found}`", file.display())]
     Cell {
         /// The file.
         file: PathBuf,
@@ -48,7 +48,7 @@ pub enum ImportError {
         found: String,
     },
     /// A required column is missing.
-    #[error("{file}: no {expected} column (headers found: {found})")]
+    #[error("{}: no {expected} column (headers found: {found})", file.display())]
     MissingColumn {
         /// The file.
         file: PathBuf,
@@ -57,8 +57,8 @@ pub enum ImportError {
         /// The headers present.
         found: String,
     },
-    /// The structure of the file is wrong at a line.
-    #[error("{file}:{line}: {message}")]
+    /// The structure of the file is wrong (at a line, when `line` > 0).
+    #[error("{}: {message}", location(file, *line))]
     Structure {
         /// The file.
         file: PathBuf,
@@ -68,13 +68,22 @@ pub enum ImportError {
         message: String,
     },
     /// No importer recognises the file.
-    #[error("{file}: unrecognised format: {reason}")]
+    #[error("{}: unrecognised format: {reason}", file.display())]
     UnknownFormat {
         /// The file.
         file: PathBuf,
         /// What was seen.
         reason: String,
     },
+}
+
+/// `file:line`, or just `file` when the problem is not tied to a line (line 0).
+fn location(file: &Path, line: usize) -> String {
+    if line > 0 {
+        format!("{}:{line}", file.display())
+    } else {
+        file.display().to_string()
+    }
 }
 
 /// Options an importer may need (all optional).
@@ -222,6 +231,8 @@ pub fn parse_prop_size(name: &str) -> Option<(f64, f64)> {
             .chars()
             .take_while(|c| c.is_ascii_digit() || *c == '.')
             .collect();
+        // `10x4.7.txt`: the extension's dot is not part of the pitch.
+        let after = after.trim_end_matches('.');
         if let (Ok(d), Ok(p)) = (before.parse::<f64>(), after.parse::<f64>()) {
             return Some((d * crate::units::M_PER_INCH, p * crate::units::M_PER_INCH));
         }
@@ -240,5 +251,7 @@ mod tests {
         let (d, p) = parse_prop_size("apcsf_10x4.7_static").expect("size");
         assert!((d - 0.254).abs() < 1e-9 && (p - 4.7 * 0.0254).abs() < 1e-9);
         assert!(parse_prop_size("no size").is_none());
+        let (_, p) = parse_prop_size("apcsf_10x4.7.txt").expect("size");
+        assert!((p - 4.7 * 0.0254).abs() < 1e-9);
     }
 }

@@ -111,3 +111,46 @@ pub fn parse(text: &str, path: &Path, opts: &ImportOptions) -> Result<Dataset, I
         steps: Vec::new(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn coefficients_become_thrust_and_torque_with_the_diameter_from_the_name() {
+        let text = "  RPM       CT       CP\n 2000   0.1100   0.0450\n 4000   0.1200   0.0500\n";
+        let ds = parse(
+            text,
+            Path::new("apcsf_10x4.7_static_kt.txt"),
+            &ImportOptions::default(),
+        )
+        .expect("parse");
+        assert_eq!(ds.points.len(), 2);
+        let d: f64 = 0.254;
+        let n = 4000.0 / 60.0;
+        let f = 0.12 * RHO_STD * n * n * d.powi(4);
+        assert!((ds.points[1].thrust_n.expect("thrust") - f).abs() < 1e-12);
+        let q = 0.05 / (2.0 * PI) * RHO_STD * n * n * d.powi(5);
+        assert!((ds.points[1].torque_nm.expect("torque") - q).abs() < 1e-12);
+        assert!(ds.meta.notes.iter().any(|n| n.contains("ISA")));
+        // Without a size anywhere the diameter must be given.
+        assert!(parse(text, Path::new("static.txt"), &ImportOptions::default()).is_err());
+        let bad = "RPM CT CP\n2000 0.11 x\n";
+        let e = parse(
+            bad,
+            Path::new("apcsf_10x4.7.txt"),
+            &ImportOptions::default(),
+        )
+        .expect_err("bad cell");
+        assert!(e.to_string().contains(":2: column 3"), "{e}");
+    }
+
+    #[test]
+    fn detected_from_content() {
+        let text = "RPM CT CP\n2000 0.11 0.045\n";
+        assert_eq!(
+            crate::import::detect_text(text, Path::new("x.txt")),
+            Format::UiucStatic
+        );
+    }
+}

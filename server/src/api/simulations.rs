@@ -7,6 +7,7 @@ use axum::http::StatusCode;
 use axum::response::IntoResponse;
 use control::altitude::{ControllerKind, LoopConfig};
 use control::monte_carlo::{MonteCarloSpec, run_monte_carlo};
+use control::plant::VehicleParams;
 use control::scenario::{RunResult, RunSetup, Scenario, simulate};
 use serde::Deserialize;
 use serde_json::{Value, json};
@@ -163,23 +164,43 @@ fn series_csv(runs: &[(ControllerKind, RunResult)]) -> Vec<u8> {
     out.into_bytes()
 }
 
+/// The design model from the server's identified parameters, when they cover the vehicle's
+/// propeller: the controller is then designed on measured constants, flown on the truth.
+fn design_from(params: Option<&Value>, vehicle: &VehicleParams) -> Option<(VehicleParams, String)> {
+    let p = params?;
+    let prop = &p["propellers"][vehicle.propeller.name.as_str()];
+    let k_t = prop["k_t_n_per_rad_s2"].as_f64()?;
+    let k_q = prop["k_q_nm_per_rad_s2"].as_f64()?;
+    let mut d = vehicle.clone();
+    d.propeller.k_t = k_t;
+    d.propeller.k_q = k_q;
+    Some((d, p["id"].as_str().unwrap_or("identified").to_owned()))
+}
+
 /// Runs the job on the calling (blocking) thread.
 fn compute(
     req: &SimulationRequest,
     scenario: &Scenario,
+    params: Option<&Value>,
     ctl: &JobCtl,
 ) -> Result<Option<(Value, Vec<u8>)>, String> {
     let kinds = req.kinds();
     let steps = kinds.len() as f64 + if req.monte_carlo.is_some() { 4.0 } else { 0.0 };
     let mut runs = Vec::new();
     let vehicle = scenario.vehicle().map_err(|e| e.to_string())?;
+    let design = design_from(params, &vehicle);
     for (i, &kind) in kinds.iter().enumerate() {
         if ctl.is_cancelled() {
             return Ok(None);
         }
         ctl.progress(i as f64 / steps, &format!("simulating {}", kind.name()));
-        let mut setup =
-            RunSetup::new(scenario, kind, vehicle.clone(), None).map_err(|e| e.to_string())?;
+        let mut setup = RunSetup::new(
+            scenario,
+            kind,
+            vehicle.clone(),
+            design.as_ref().map(|d| &d.0),
+        )
+        .map_err(|e| e.to_string())?;
         if let (Some(g), LoopConfig::Adrc { params, .. }) =
             (&req.speed_loop, &mut setup.controller.inner)
         {
@@ -206,8 +227,14 @@ fn compute(
                 );
             };
             let spec = MonteCarloSpec::paper(m.runs, m.seed);
-            let res = run_monte_carlo(scenario, &spec, &kinds, None, &progress)
-                .map_err(|e| e.to_string())?;
+            let res = run_monte_carlo(
+                scenario,
+                &spec,
+                &kinds,
+                design.as_ref().map(|d| &d.0),
+                &progress,
+            )
+            .map_err(|e| e.to_string())?;
             if ctl.is_cancelled() {
                 return Ok(None);
             }
@@ -246,6 +273,11 @@ fn compute(
         "duration_s": scenario.duration_s,
         "reference_m": scenario.reference_m,
         "speed_loop": req.speed_loop.map(|g| json!({"omega_o": g.omega_o, "omega_c": g.omega_c, "b0": g.b0})),
+        "design": design.as_ref().map_or_else(
+            || json!({"source": "scenario vehicle"}),
+            |(d, id)| json!({"source": "identified parameters", "params_id": id,
+                "k_t_n_per_rad_s2": d.propeller.k_t, "k_q_nm_per_rad_s2": d.propeller.k_q}),
+        ),
         "controllers": controllers,
         "monte_carlo": mc,
     });
@@ -276,7 +308,10 @@ pub async fn create(
         ctl.running("simulating");
         let job = ctl.clone();
         let r = req.clone();
-        let out = tokio::task::spawn_blocking(move || compute(&r, &scenario, &job)).await;
+        let params = st.current_params();
+        let out =
+            tokio::task::spawn_blocking(move || compute(&r, &scenario, params.as_ref(), &job))
+                .await;
         let (result, csv) = match out {
             Ok(Ok(Some(x))) => x,
             Ok(Ok(None)) => {

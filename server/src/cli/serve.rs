@@ -6,8 +6,13 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, bail};
-use thrustlab::AppState;
+use identify::motor::MotorParams;
+use stand_driver::transport::Address;
+use thrustlab::rig::stand_link::LinkedStand;
+use thrustlab::rig::{Limits, RigHandle, Stand};
 use thrustlab::security::SecurityConfig;
+use thrustlab::storage::Storage;
+use thrustlab::{AppState, RigInfo};
 
 /// Arguments of `thrustlab serve`.
 #[derive(clap::Args, Debug)]
@@ -28,9 +33,20 @@ pub struct Args {
     /// Access token required on every request (needed for a non-loopback bind).
     #[arg(long, env = "THRUSTLAB_TOKEN", hide_env_values = true)]
     pub token: Option<String>,
-    /// Propeller preset of the virtual rig (`15x8`, `21x10`).
+    /// Propeller mounted: the preset of the virtual rig (`15x8`, `21x10`), or the label of
+    /// the propeller on a hardware stand (it picks the safety limits).
     #[arg(long, default_value = "15x8")]
     pub prop: String,
+    /// Hardware only: motor preset (`at4125-540kv`, `u8-kv100`) for the speed loop's default
+    /// b0 = K_t/(J R_a) and its current limit.
+    #[arg(long, default_value = "at4125-540kv")]
+    pub motor: String,
+    /// Hardware only: magnet pole pairs (VESC eRPM / pole pairs = r/min).
+    #[arg(long, default_value_t = 7)]
+    pub pole_pairs: u32,
+    /// Hardware only: nominal supply voltage, V (the speed loop's output limit).
+    #[arg(long, default_value_t = 22.2)]
+    pub supply_v: f64,
 }
 
 /// The default data directory.
@@ -52,46 +68,87 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             args.bind
         );
     }
-    if args.rig != "virtual" || args.esc.is_some() {
-        bail!(
-            "--rig {} / --esc: this build of `thrustlab serve` drives only the built-in virtual rig; \
-             hardware stands are reached with `thrustlab sweep` for now",
-            args.rig
-        );
-    }
-    let data = match args.data {
+    let data = match args.data.clone() {
         Some(d) => d,
         None => default_data_dir()?,
     };
     let rt = tokio::runtime::Runtime::new().context("starting the async runtime")?;
-    rt.block_on(serve(args.bind, data, args.token, args.prop))?;
+    rt.block_on(serve(args, data))?;
     Ok(ExitCode::SUCCESS)
 }
 
-async fn serve(
-    bind: SocketAddr,
-    data: PathBuf,
-    token: Option<String>,
-    prop: String,
-) -> anyhow::Result<()> {
-    let listener = tokio::net::TcpListener::bind(bind)
+/// The hardware stand of `args` (rig board and optional VESC) and what the server knows of it.
+async fn hardware(args: &Args) -> anyhow::Result<(LinkedStand, RigInfo)> {
+    let rig: Address = args
+        .rig
+        .parse()
+        .with_context(|| format!("--rig {}", args.rig))?;
+    let esc: Option<Address> = match &args.esc {
+        Some(e) => Some(e.parse().with_context(|| format!("--esc {e}"))?),
+        None => None,
+    };
+    let motor = MotorParams::preset(&args.motor).with_context(|| {
+        format!(
+            "--motor {}: not one of {}",
+            args.motor,
+            MotorParams::PRESET_NAMES.join(", ")
+        )
+    })?;
+    if !(args.supply_v > 0.0 && args.supply_v < 100.0) {
+        bail!(
+            "--supply-v {}: must be a voltage in 0..100 V",
+            args.supply_v
+        );
+    }
+    let stand = LinkedStand::open(&rig, esc.as_ref(), args.pole_pairs)
         .await
-        .with_context(|| format!("--bind {bind}: cannot listen (port in use?)"))?;
+        .with_context(|| {
+            format!("opening the stand at --rig {rig}: check the cable and the port")
+        })?;
+    let limits = Limits::for_prop(&args.prop);
+    let info = RigInfo {
+        label: stand.label(),
+        prop: args.prop.clone(),
+        is_virtual: false,
+        b0: motor.k_t / (motor.j * motor.r_a),
+        supply_v: args.supply_v,
+        max_rpm: limits.max_speed_rpm * 0.9,
+        // A 115200-baud VESC UART carries about 250 SET_DUTY + GET_VALUES_SELECTIVE a second.
+        loop_rate_hz: 250.0,
+        motor_ke_ra: Some((motor.k_e, motor.r_a)),
+        loop_current_limit_a: 0.6 * limits.max_current_a,
+    };
+    Ok((stand, info))
+}
+
+async fn serve(args: Args, data: PathBuf) -> anyhow::Result<()> {
+    let listener = tokio::net::TcpListener::bind(args.bind)
+        .await
+        .with_context(|| format!("--bind {}: cannot listen (port in use?)", args.bind))?;
     let bound = listener.local_addr().context("reading the bound address")?;
     let security = SecurityConfig {
         bind: bound,
-        token: token.filter(|t| !t.is_empty()),
+        token: args.token.clone().filter(|t| !t.is_empty()),
     };
-    let state = AppState::with_virtual_rig(&prop, &data, security.clone())
-        .with_context(|| format!("setting up (data directory {})", data.display()))?;
+    let setup = || format!("setting up (data directory {})", data.display());
+    let state = if args.rig == "virtual" && args.esc.is_none() {
+        AppState::with_virtual_rig(&args.prop, &data, security.clone()).with_context(setup)?
+    } else {
+        let (stand, info) = hardware(&args).await?;
+        let storage = Storage::open(&data).with_context(setup)?;
+        let rig = RigHandle::spawn(Box::new(stand), Limits::for_prop(&args.prop));
+        AppState::new(rig, info, storage, security.clone())
+    };
     let rig = state.rig.clone();
+    let label = state.info.label.clone();
     let app = thrustlab::app(state);
     match &security.token {
         Some(t) => println!("thrustlab: serving on http://{bound}/?token={t}"),
         None => println!("thrustlab: serving on http://{bound}/"),
     }
     println!(
-        "thrustlab: rig virtual ({prop}), data in {}",
+        "thrustlab: rig {label} ({}), data in {}",
+        args.prop,
         data.display()
     );
     // Not a graceful shutdown: open SSE streams never end by themselves.

@@ -8,7 +8,9 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use control::altitude::{ControllerKind, Tuning};
-use control::monte_carlo::{ControllerSummary, MonteCarloResult, MonteCarloSpec, run_monte_carlo};
+use control::monte_carlo::{
+    ControllerSummary, FactorDist, MonteCarloResult, MonteCarloSpec, Perturbation, run_monte_carlo,
+};
 use control::plant::VehicleParams;
 use control::plot::{Line, lines_svg};
 use control::scenario::{Metrics, RunResult, Scenario, run_scenario};
@@ -52,9 +54,14 @@ pub struct Args {
     /// motor, when present) are replaced by them, in the plant and in the design.
     #[arg(long)]
     pub params: Option<PathBuf>,
-    /// Run a Monte Carlo study of N runs (propeller k_t and k_q ±20 % uniform).
+    /// Run a Monte Carlo study of N runs (see --vary; default k_t and k_q ±20 % uniform).
     #[arg(long, value_name = "N")]
     pub monte_carlo: Option<usize>,
+    /// Parameter to vary in the Monte Carlo study, as NAME=REL (uniform ±REL, e.g.
+    /// `mass=0.1`); repeatable. Names: k_t, k_q, mass, drag_area, k_axial, battery_v, r_a,
+    /// l_a, k_e, j. Default: k_t=0.2 and k_q=0.2 (the paper's ±20 % on the propeller).
+    #[arg(long, value_name = "NAME=REL")]
+    pub vary: Vec<String>,
     /// Master seed of the Monte Carlo study.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -81,12 +88,9 @@ pub fn run(args: Args) -> Result<ExitCode> {
     if let Some(path) = &args.params {
         let p = identify::params::Params::load(path)
             .with_context(|| format!("reading identified parameters {}", path.display()))?;
-        let mut v = scenario.vehicle()?;
-        v.propeller = p.propeller;
-        if let Some(m) = p.motor {
-            v.motor = m;
-        }
-        v.validate()
+        let v = scenario
+            .vehicle()?
+            .with_identified(&p)
             .with_context(|| format!("the vehicle with the parameters of {}", path.display()))?;
         scenario.vehicle_params = Some(v);
     }
@@ -304,8 +308,54 @@ fn summary_json(c: &ControllerSummary) -> Value {
     })
 }
 
+/// `NAME=REL` → a uniform ±REL perturbation of parameter NAME.
+fn parse_vary(text: &str) -> Result<Perturbation> {
+    let (name, rel) = text
+        .split_once('=')
+        .with_context(|| format!("--vary `{text}`: expected NAME=REL, e.g. mass=0.1"))?;
+    let rel: f64 = rel
+        .trim()
+        .parse()
+        .with_context(|| format!("--vary `{text}`: `{rel}` is not a number"))?;
+    anyhow::ensure!(
+        control::monte_carlo::PARAMETER_NAMES.contains(&name.trim()),
+        "--vary `{text}`: unknown parameter `{name}` (known: {})",
+        control::monte_carlo::PARAMETER_NAMES.join(", ")
+    );
+    anyhow::ensure!(
+        (0.0..1.0).contains(&rel),
+        "--vary `{text}`: REL must be in [0, 1)"
+    );
+    Ok(Perturbation {
+        param: name.trim().to_owned(),
+        dist: FactorDist::Uniform { rel },
+    })
+}
+
 fn monte_carlo(args: &Args, s: &Scenario, kinds: &[ControllerKind], n: usize) -> Result<ExitCode> {
-    let spec = MonteCarloSpec::paper(n, args.seed);
+    if args.csv.is_some() {
+        anyhow::bail!(
+            "--csv writes time series of single runs; it does not apply to --monte-carlo"
+        );
+    }
+    let mut spec = MonteCarloSpec::paper(n, args.seed);
+    if !args.vary.is_empty() {
+        spec.perturbations = args
+            .vary
+            .iter()
+            .map(|v| parse_vary(v))
+            .collect::<Result<_>>()?;
+    }
+    let varied: Vec<String> = spec
+        .perturbations
+        .iter()
+        .map(|p| match p.dist {
+            FactorDist::Uniform { rel } => format!("{} ±{} % uniform", p.param, 100.0 * rel),
+            FactorDist::Normal { rel_sigma } => {
+                format!("{} normal σ = {} %", p.param, 100.0 * rel_sigma)
+            }
+        })
+        .collect();
     let bar = indicatif::ProgressBar::new((n * kinds.len()) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs {elapsed} (eta {eta})")
@@ -322,18 +372,18 @@ fn monte_carlo(args: &Args, s: &Scenario, kinds: &[ControllerKind], n: usize) ->
         out.insert("scenario".into(), json!(s.name));
         out.insert("runs".into(), json!(r.runs));
         out.insert("seed".into(), json!(r.seed));
-        out.insert(
-            "varied".into(),
-            json!(["k_t ±20 % uniform", "k_q ±20 % uniform"]),
-        );
+        out.insert("varied".into(), json!(varied));
         for c in &r.controllers {
             out.insert(c.controller.name().into(), summary_json(c));
         }
         emit(&serde_json::to_string_pretty(&Value::Object(out))?)?;
     } else {
         println!(
-            "Monte Carlo: {} runs of {}, seed {}, k_t and k_q ±20 %",
-            r.runs, s.name, r.seed
+            "Monte Carlo: {} runs of {}, seed {}, varied: {}",
+            r.runs,
+            s.name,
+            r.seed,
+            varied.join(", ")
         );
         for c in &r.controllers {
             println!(
@@ -363,9 +413,10 @@ fn monte_carlo(args: &Args, s: &Scenario, kinds: &[ControllerKind], n: usize) ->
             lines_svg(
                 &path,
                 &format!(
-                    "{}: {} runs, k_t and k_q ±20 % ({})",
+                    "{}: {} runs, {} ({})",
                     s.name,
                     r.runs,
+                    varied.join(", "),
                     c.controller.name().to_uppercase()
                 ),
                 "time [s]",
@@ -386,11 +437,6 @@ fn monte_carlo(args: &Args, s: &Scenario, kinds: &[ControllerKind], n: usize) ->
                 ],
             )?;
         }
-    }
-    if args.csv.is_some() {
-        anyhow::bail!(
-            "--csv writes time series of single runs; it does not apply to --monte-carlo"
-        );
     }
     Ok(ExitCode::SUCCESS)
 }

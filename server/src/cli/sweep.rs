@@ -56,6 +56,35 @@ pub struct Args {
     /// Plan file (`.json` or `.toml`); the plan flags below override its fields.
     #[arg(long)]
     pub plan: Option<PathBuf>,
+    /// Plan flags (override the plan file's fields).
+    #[command(flatten)]
+    pub plan_flags: Box<PlanFlags>,
+    /// Arm without asking (required when stdin is not a terminal).
+    #[arg(long, alias = "yes-arm")]
+    pub arm: bool,
+    /// Seed of the virtual rig's noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Pace the virtual rig's links at the serial baud rate.
+    #[arg(long)]
+    pub pace: bool,
+    /// Do not tare the load cells before arming.
+    #[arg(long)]
+    pub no_tare: bool,
+    /// Air temperature, °C (for the density in run.json).
+    #[arg(long, default_value_t = 15.0)]
+    pub air_temp_c: f64,
+    /// Air pressure, Pa.
+    #[arg(long, default_value_t = 101_325.0)]
+    pub pressure_pa: f64,
+    /// Limit overrides.
+    #[command(flatten)]
+    pub limit_flags: Box<LimitFlags>,
+}
+
+/// The plan flags of `thrustlab sweep`.
+#[derive(clap::Args, Debug)]
+pub struct PlanFlags {
     /// First command of a step plan (duty 0..1, or µs on a PWM rig).
     #[arg(long)]
     pub from: Option<f64>,
@@ -89,24 +118,11 @@ pub struct Args {
     /// Repeat the whole sequence this many times.
     #[arg(long)]
     pub repeats: Option<u32>,
-    /// Arm without asking (required when stdin is not a terminal).
-    #[arg(long, alias = "yes-arm")]
-    pub arm: bool,
-    /// Seed of the virtual rig's noise.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Pace the virtual rig's links at the serial baud rate.
-    #[arg(long)]
-    pub pace: bool,
-    /// Do not tare the load cells before arming.
-    #[arg(long)]
-    pub no_tare: bool,
-    /// Air temperature, °C (for the density in run.json).
-    #[arg(long, default_value_t = 15.0)]
-    pub air_temp_c: f64,
-    /// Air pressure, Pa.
-    #[arg(long, default_value_t = 101_325.0)]
-    pub pressure_pa: f64,
+}
+
+/// The limit overrides of `thrustlab sweep`.
+#[derive(clap::Args, Debug)]
+pub struct LimitFlags {
     /// Override the preset's current limit, A.
     #[arg(long)]
     pub max_current: Option<f64>,
@@ -165,39 +181,42 @@ fn build_plan(args: &Args, unit: CommandUnit) -> anyhow::Result<SweepPlan> {
             (lo + 0.1 * (hi - lo), lo + 0.9 * (hi - lo), 9)
         }
     };
-    let from = args.from.unwrap_or(def_from);
-    let to = args.to.unwrap_or(def_to);
-    let count = args.count.unwrap_or(def_count);
-    if let Some(values) = &args.values {
+    let from = args.plan_flags.from.unwrap_or(def_from);
+    let to = args.plan_flags.to.unwrap_or(def_to);
+    let count = args.plan_flags.count.unwrap_or(def_count);
+    if let Some(values) = &args.plan_flags.values {
         plan.shape = Shape::List {
             values: values.clone(),
         };
-    } else if let Some(duration_s) = args.ramp_s {
+    } else if let Some(duration_s) = args.plan_flags.ramp_s {
         plan.shape = Shape::Ramp {
             from,
             to,
             duration_s,
             bins: count,
         };
-    } else if args.from.is_some() || args.to.is_some() || args.count.is_some() {
+    } else if args.plan_flags.from.is_some()
+        || args.plan_flags.to.is_some()
+        || args.plan_flags.count.is_some()
+    {
         plan.shape = Shape::Steps { from, to, count };
     }
-    if let Some(v) = args.settle {
+    if let Some(v) = args.plan_flags.settle {
         plan.settle_s = v;
     }
-    if let Some(v) = args.measure {
+    if let Some(v) = args.plan_flags.measure {
         plan.measure_s = v;
     }
-    if let Some(v) = args.cooldown {
+    if let Some(v) = args.plan_flags.cooldown {
         plan.cooldown_s = v;
     }
-    if args.slew.is_some() {
-        plan.slew_per_s = args.slew;
+    if args.plan_flags.slew.is_some() {
+        plan.slew_per_s = args.plan_flags.slew;
     }
-    if args.up_down {
+    if args.plan_flags.up_down {
         plan.up_down = true;
     }
-    if let Some(r) = args.repeats {
+    if let Some(r) = args.plan_flags.repeats {
         plan.repeats = r;
     }
     plan.validate()?;
@@ -206,19 +225,19 @@ fn build_plan(args: &Args, unit: CommandUnit) -> anyhow::Result<SweepPlan> {
 
 fn build_limits(args: &Args) -> Limits {
     let mut l = Limits::for_preset(&args.prop).unwrap_or_default();
-    if let Some(v) = args.max_current {
+    if let Some(v) = args.limit_flags.max_current {
         l.max_current_a = v;
     }
-    if let Some(v) = args.max_rpm {
+    if let Some(v) = args.limit_flags.max_rpm {
         l.max_speed_rpm = v;
     }
-    if let Some(v) = args.max_thrust {
+    if let Some(v) = args.limit_flags.max_thrust {
         l.max_thrust_n = v;
     }
-    if let Some(v) = args.max_temp {
+    if let Some(v) = args.limit_flags.max_temp {
         l.max_temperature_c = v;
     }
-    if let Some(v) = args.link_timeout {
+    if let Some(v) = args.limit_flags.link_timeout {
         l.link_timeout_s = v;
     }
     l
@@ -317,7 +336,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 async fn run_async(args: Args) -> anyhow::Result<ExitCode> {
     let virtual_rig = is_virtual(&args.rig) && is_virtual(&args.esc);
     if !virtual_rig && is_virtual(&args.rig) {
-        bail!("--esc {} needs a real --rig too (the virtual rig brings its own ESC)", args.esc.as_deref().unwrap_or(""));
+        bail!(
+            "--esc {} needs a real --rig too (the virtual rig brings its own ESC)",
+            args.esc.as_deref().unwrap_or("")
+        );
     }
     let prop = propeller_meta(&args)?;
     let limits = build_limits(&args);
@@ -332,7 +354,9 @@ async fn run_async(args: Args) -> anyhow::Result<ExitCode> {
             });
         }
         let rig = stand_driver::sim::VirtualRig::spawn(cfg).context("starting the virtual rig")?;
-        let rig_link = rig.connect_board().context("connecting to the virtual rig board")?;
+        let rig_link = rig
+            .connect_board()
+            .context("connecting to the virtual rig board")?;
         let esc_link = rig.connect_esc().context("connecting to the virtual ESC")?;
         (
             Stand::new(RigClient::new(rig_link), Some(VescClient::new(esc_link))),
@@ -369,10 +393,14 @@ async fn run_async(args: Args) -> anyhow::Result<ExitCode> {
         started: rfc3339_utc(SystemTime::now()),
         finished: None,
         rig: args.rig.clone().unwrap_or_else(|| "virtual".to_owned()),
-        esc: args
-            .esc
-            .clone()
-            .unwrap_or_else(|| if virtual_rig { "virtual" } else { "none (PWM rig)" }.to_owned()),
+        esc: args.esc.clone().unwrap_or_else(|| {
+            if virtual_rig {
+                "virtual"
+            } else {
+                "none (PWM rig)"
+            }
+            .to_owned()
+        }),
         propeller: prop,
         motor: motor_meta(&args),
         esc_info: EscMeta {
@@ -402,10 +430,8 @@ async fn run_async(args: Args) -> anyhow::Result<ExitCode> {
     let total = cfg.plan.steps()?.len();
     let bar = ProgressBar::new(1000);
     bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:30} {percent:>3}% {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {percent:>3}% {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar.enable_steady_tick(Duration::from_millis(200));
     let mut last_msg = std::time::Instant::now();

@@ -27,6 +27,8 @@ pub use limits::{Cutoff, Limits};
 
 /// Idle cycle (and telemetry) period: 50 Hz.
 pub const TELEMETRY_PERIOD: Duration = Duration::from_millis(20);
+/// Failed exchanges in a row that make a lost link.
+const MAX_LINK_FAILURES: u32 = 2;
 /// Telemetry broadcast capacity: a slow SSE client that falls this far behind sees a gap.
 const TELEMETRY_CAPACITY: usize = 1024;
 
@@ -223,7 +225,8 @@ impl RigHandle {
             telemetry: telemetry.clone(),
             status: status_tx,
             seq: 0,
-            ticks: 0,
+            last_published: None,
+            link_failures: 0,
             started: Instant::now(),
         };
         tokio::spawn(owner.run(rx));
@@ -350,13 +353,16 @@ struct Owner {
     telemetry: broadcast::Sender<Telemetry>,
     status: watch::Sender<RigStatus>,
     seq: u64,
-    ticks: u64,
+    last_published: Option<Instant>,
+    link_failures: u32,
     started: Instant,
 }
 
 fn ticker(period: Duration) -> tokio::time::Interval {
     let mut t = tokio::time::interval(period);
-    t.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    // A late cycle (a slow link) delays the next by a full period rather than skipping a
+    // whole tick: the loop then runs as fast as the link allows, never faster than asked.
+    t.set_missed_tick_behavior(MissedTickBehavior::Delay);
     t
 }
 
@@ -370,7 +376,7 @@ impl Owner {
                 cmd = rx.recv() => match cmd {
                     Some(Command::Shutdown(reply)) => {
                         self.stop_program(ProgramEnd::Stopped("the server is stopping".into())).await;
-                        self.armed = false;
+                        self.disarm().await;
                         self.publish_status();
                         let _ = reply.send(());
                         break;
@@ -565,6 +571,7 @@ impl Owner {
             Ok(Ok(s)) => {
                 self.sample = s;
                 self.link_ok = true;
+                self.link_failures = 0;
                 if let Some(c) = self.limits.check(&s, duty) {
                     self.latch(c).await;
                 } else if let Some(p) = self.program.as_mut() {
@@ -579,16 +586,15 @@ impl Owner {
                 }
             }
             Ok(Err(e)) => {
-                let was_ok = self.link_ok;
                 self.link_ok = false;
-                if was_ok || self.armed || self.program.is_some() {
-                    self.latch(Cutoff {
-                        reason: "link_lost".into(),
-                        value: 0.0,
-                        limit: 0.0,
-                    })
-                    .await;
-                    tracing_free_log(&e.to_string());
+                self.link_failures += 1;
+                // One lost reply (a dropped frame, a scheduling hiccup) is retried on the next
+                // cycle; the second in a row is a lost link.
+                if self.link_failures == MAX_LINK_FAILURES {
+                    self.latch(Cutoff::event("link_lost")).await;
+                }
+                if self.link_failures <= MAX_LINK_FAILURES {
+                    log(&e.to_string());
                 }
             }
             Err(_) => {
@@ -596,11 +602,12 @@ impl Owner {
                 self.latch(Cutoff::event("panic")).await;
             }
         }
-        self.ticks += 1;
-        let every = (TELEMETRY_PERIOD.as_secs_f64() / self.period().as_secs_f64())
-            .round()
-            .max(1.0) as u64;
-        if self.ticks % every == 0 {
+        // 50 Hz by the clock, whatever the cycle rate (a late cycle publishes at once).
+        let due = self
+            .last_published
+            .is_none_or(|t| now.duration_since(t) + self.period() / 2 >= TELEMETRY_PERIOD);
+        if due {
+            self.last_published = Some(now);
             self.publish_telemetry(now);
         }
         self.publish_status();
@@ -648,7 +655,212 @@ impl Owner {
     }
 }
 
-/// The server has no logging framework; link losses go to stderr.
-fn tracing_free_log(msg: &str) {
+/// The server has no logging framework; link failures go to stderr.
+fn log(msg: &str) {
     eprintln!("thrustlab: rig: {msg}");
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::{Arc, Mutex};
+
+    use super::*;
+
+    /// A stand that records every duty and answers with a settable sample, or fails.
+    #[derive(Clone, Default)]
+    struct Fake {
+        duties: Arc<Mutex<Vec<f64>>>,
+        sample: Arc<Mutex<Sample>>,
+        broken: Arc<AtomicBool>,
+    }
+
+    impl Stand for Fake {
+        fn cycle(&mut self, duty: f64) -> BoxFuture<'_, Result<Sample, RigError>> {
+            self.duties.lock().expect("lock").push(duty);
+            let r = if self.broken.load(Ordering::SeqCst) {
+                Err(RigError::Link("cable pulled".into()))
+            } else {
+                Ok(*self.sample.lock().expect("lock"))
+            };
+            Box::pin(async move { r })
+        }
+        fn tare(&mut self) -> BoxFuture<'_, Result<(), RigError>> {
+            Box::pin(async { Ok(()) })
+        }
+        fn label(&self) -> String {
+            "fake".into()
+        }
+    }
+
+    impl Fake {
+        fn last_duty(&self) -> f64 {
+            self.duties
+                .lock()
+                .expect("lock")
+                .last()
+                .copied()
+                .unwrap_or(-1.0)
+        }
+    }
+
+    /// Drives a constant duty forever, or panics on its third step.
+    struct Hold {
+        duty: f64,
+        panic_at: Option<u32>,
+        steps: u32,
+        ended: Arc<Mutex<Option<ProgramEnd>>>,
+    }
+
+    impl Program for Hold {
+        fn period(&self) -> Duration {
+            Duration::from_millis(2)
+        }
+        fn step(&mut self, _: Instant, _: &Sample) -> Option<f64> {
+            self.steps += 1;
+            if Some(self.steps) == self.panic_at {
+                panic!("a bug in a program");
+            }
+            Some(self.duty)
+        }
+        fn end(&mut self, end: ProgramEnd) {
+            *self.ended.lock().expect("lock") = Some(end);
+        }
+    }
+
+    fn healthy() -> Sample {
+        Sample {
+            voltage_v: 22.0,
+            temperature_c: 25.0,
+            ..Sample::default()
+        }
+    }
+
+    async fn armed_with_program(
+        panic_at: Option<u32>,
+    ) -> (Fake, RigHandle, Arc<Mutex<Option<ProgramEnd>>>) {
+        let fake = Fake::default();
+        *fake.sample.lock().expect("lock") = healthy();
+        let rig = RigHandle::spawn(Box::new(fake.clone()), Limits::for_prop("15x8"));
+        while !rig.status().link_ok {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        rig.arm("s1").await.expect("arm");
+        let ended = Arc::new(Mutex::new(None));
+        let p = Hold {
+            duty: 0.5,
+            panic_at,
+            steps: 0,
+            ended: ended.clone(),
+        };
+        rig.start("s1", "job1", Box::new(p)).await.expect("start");
+        (fake, rig, ended)
+    }
+
+    #[tokio::test]
+    async fn a_program_drives_at_its_rate_and_cancel_zeroes() {
+        let (fake, rig, ended) = armed_with_program(None).await;
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        assert_eq!(fake.last_duty(), 0.5);
+        let n = fake.duties.lock().expect("lock").len();
+        assert!(n > 50, "only {n} cycles in 200 ms at 2 ms");
+        assert!(!rig.cancel("other-job").await);
+        assert!(rig.cancel("job1").await);
+        assert_eq!(fake.last_duty(), 0.0, "zero is sent at once");
+        assert_eq!(*ended.lock().expect("lock"), Some(ProgramEnd::Cancelled));
+        assert!(rig.status().armed);
+    }
+
+    #[tokio::test]
+    async fn a_lost_link_latches_a_cutoff_and_ends_the_program() {
+        let (fake, rig, ended) = armed_with_program(None).await;
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        fake.broken.store(true, Ordering::SeqCst);
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        let st = rig.status();
+        assert_eq!(st.cutoff.map(|c| c.reason), Some("link_lost".into()));
+        assert!(!st.armed && st.controller.is_none());
+        assert!(matches!(
+            *ended.lock().expect("lock"),
+            Some(ProgramEnd::CutOff(_))
+        ));
+        assert_eq!(fake.last_duty(), 0.0);
+        // Clearing needs the link back.
+        assert!(matches!(rig.clear("s1").await, Err(Refusal::Link(_))));
+        fake.broken.store(false, Ordering::SeqCst);
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        rig.clear("s1").await.expect("clear");
+        assert_eq!(rig.status().cutoff, None);
+    }
+
+    #[tokio::test]
+    async fn a_panicking_program_is_caught_and_the_motor_zeroed() {
+        let (fake, rig, ended) = armed_with_program(Some(3)).await;
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        assert_eq!(rig.status().cutoff.map(|c| c.reason), Some("panic".into()));
+        assert_eq!(fake.last_duty(), 0.0);
+        assert!(matches!(
+            *ended.lock().expect("lock"),
+            Some(ProgramEnd::CutOff(_))
+        ));
+        // The owner survives the panic and still answers.
+        assert_eq!(rig.arm("s1").await, Err(Refusal::CutOff("panic".into())));
+    }
+
+    #[tokio::test]
+    async fn a_limit_trips_with_its_value_and_a_session_leaving_disarms() {
+        let (fake, rig, _) = armed_with_program(None).await;
+        fake.sample.lock().expect("lock").current_a = 150.0;
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        let c = rig.status().cutoff.expect("cutoff");
+        assert_eq!(
+            (c.reason.as_str(), c.value, c.limit),
+            ("current_a_limit", 150.0, 120.0)
+        );
+        assert_eq!(fake.last_duty(), 0.0);
+        *fake.sample.lock().expect("lock") = healthy();
+        rig.clear("anyone").await.expect("clear");
+        rig.arm("s2").await.expect("arm");
+        rig.set_duty("s2", 0.2).await.expect("duty");
+        rig.session_gone("someone-else").await;
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        assert!(rig.status().armed, "only the controller's leaving counts");
+        rig.session_gone("s2").await;
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        assert!(!rig.status().armed);
+        assert_eq!(fake.last_duty(), 0.0);
+    }
+
+    #[tokio::test]
+    async fn telemetry_is_50_hz_with_consecutive_numbers_while_a_fast_program_runs() {
+        let (_fake, rig, _) = armed_with_program(None).await;
+        let mut rx = rig.subscribe();
+        let t0 = Instant::now();
+        let mut seqs = Vec::new();
+        while t0.elapsed() < Duration::from_millis(1000) {
+            if let Ok(Ok(t)) = tokio::time::timeout(Duration::from_millis(100), rx.recv()).await {
+                assert_eq!(t.duty, 0.5);
+                seqs.push(t.seq);
+            }
+        }
+        assert!(
+            (45..=52).contains(&seqs.len()),
+            "{} records in 1 s",
+            seqs.len()
+        );
+        assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "{seqs:?}");
+    }
+
+    #[tokio::test]
+    async fn shutdown_commands_zero() {
+        let (fake, rig, ended) = armed_with_program(None).await;
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        rig.shutdown().await;
+        assert_eq!(fake.last_duty(), 0.0);
+        assert!(matches!(
+            *ended.lock().expect("lock"),
+            Some(ProgramEnd::Stopped(_))
+        ));
+        assert_eq!(rig.arm("s1").await, Err(Refusal::Gone));
+    }
 }

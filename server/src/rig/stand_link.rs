@@ -20,12 +20,11 @@ use super::{RigError, Sample, Stand};
 
 /// A board that has sent nothing for this long is lost.
 const BOARD_SILENCE: Duration = Duration::from_millis(500);
-/// Fields read from the VESC each cycle.
-const MASK: u32 = fields::ERPM
-    | fields::V_IN
-    | fields::AVG_MOTOR_CURRENT
-    | fields::TEMP_MOTOR
-    | fields::TEMP_FET;
+/// Fields read from the VESC each cycle: 20 reply bytes, so that SET_DUTY (10 bytes),
+/// the request (10) and the reply fit a 4 ms cycle at 115200 baud.
+const MASK: u32 = fields::ERPM | fields::V_IN | fields::AVG_MOTOR_CURRENT;
+/// Every this many cycles the temperatures are read as well (they change slowly).
+const TEMPERATURE_EVERY: u32 = 25;
 
 fn link(e: ClientError) -> RigError {
     RigError::Link(e.to_string())
@@ -39,6 +38,8 @@ pub struct LinkedStand {
     board: Option<RigSample>,
     board_at: Instant,
     streaming: bool,
+    cycles: u32,
+    esc_temperature_c: f64,
     /// Keeps the in-process virtual rig running (`None` on hardware).
     virtual_rig: Option<VirtualRig>,
 }
@@ -52,7 +53,12 @@ impl std::fmt::Debug for LinkedStand {
 }
 
 impl LinkedStand {
-    fn new(clients: Clients, pole_pairs: u32, label: String, virtual_rig: Option<VirtualRig>) -> Self {
+    fn new(
+        clients: Clients,
+        pole_pairs: u32,
+        label: String,
+        virtual_rig: Option<VirtualRig>,
+    ) -> Self {
         Self {
             clients,
             pole_pairs: f64::from(pole_pairs.max(1)),
@@ -60,6 +66,8 @@ impl LinkedStand {
             board: None,
             board_at: Instant::now(),
             streaming: false,
+            cycles: 0,
+            esc_temperature_c: f64::NAN,
             virtual_rig,
         }
     }
@@ -69,7 +77,13 @@ impl LinkedStand {
     pub fn virtual_rig(prop: &str, seed: u64) -> Result<(Self, TrueParams), RigError> {
         let cfg = VirtualRigConfig::preset(prop, seed)
             .map_err(|e| RigError::Link(format!("virtual rig: {e}")))?;
-        let rig = VirtualRig::spawn(cfg).map_err(|e| RigError::Link(format!("virtual rig: {e}")))?;
+        Self::virtual_rig_with(cfg)
+    }
+
+    /// A virtual rig from a full configuration (e.g. links paced at real baud rates).
+    pub fn virtual_rig_with(cfg: VirtualRigConfig) -> Result<(Self, TrueParams), RigError> {
+        let rig =
+            VirtualRig::spawn(cfg).map_err(|e| RigError::Link(format!("virtual rig: {e}")))?;
         let truth = rig.truth();
         let esc = rig
             .connect_esc()
@@ -84,7 +98,11 @@ impl LinkedStand {
 
     /// Hardware: the rig board at `rig` and, when given, the VESC at `esc`; `pole_pairs`
     /// converts the VESC's electrical rpm.
-    pub async fn open(rig: &Address, esc: Option<&Address>, pole_pairs: u32) -> Result<Self, RigError> {
+    pub async fn open(
+        rig: &Address,
+        esc: Option<&Address>,
+        pole_pairs: u32,
+    ) -> Result<Self, RigError> {
         let mut clients = Clients::open(rig, esc).await.map_err(link)?;
         clients.arm().await.map_err(link)?;
         let label = match esc {
@@ -125,7 +143,17 @@ impl LinkedStand {
         let esc_values = match self.clients.esc.as_mut() {
             Some(e) => {
                 e.set_duty(duty).await.map_err(link)?;
-                let (_, v) = e.get_values_selective(MASK).await.map_err(link)?;
+                let with_temperature = self.cycles.is_multiple_of(TEMPERATURE_EVERY);
+                let mask = if with_temperature {
+                    MASK | fields::TEMP_MOTOR | fields::TEMP_FET
+                } else {
+                    MASK
+                };
+                self.cycles = self.cycles.wrapping_add(1);
+                let (_, v) = e.get_values_selective(mask).await.map_err(link)?;
+                if with_temperature {
+                    self.esc_temperature_c = v.temp_motor_c.max(v.temp_fet_c);
+                }
                 Some(v)
             }
             None => {
@@ -138,7 +166,7 @@ impl LinkedStand {
             }
         };
         self.drain_board().await?;
-        let b = self.board.clone().unwrap_or_default();
+        let b = self.board.unwrap_or_default();
         Ok(match esc_values {
             Some(v) => Sample {
                 thrust_n: b.thrust_n,
@@ -146,7 +174,7 @@ impl LinkedStand {
                 speed_rpm: f64::from(v.erpm) / self.pole_pairs,
                 current_a: v.avg_motor_current_a,
                 voltage_v: v.v_in_v,
-                temperature_c: v.temp_motor_c.max(v.temp_fet_c),
+                temperature_c: self.esc_temperature_c,
             },
             None => Sample {
                 thrust_n: b.thrust_n,

@@ -254,4 +254,3 @@ impl RigClient {
         self.send(&RigRequest::Disarm).await
     }
 }
-

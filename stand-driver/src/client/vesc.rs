@@ -2,6 +2,7 @@
 
 use std::time::Duration;
 
+use futures::FutureExt;
 use tokio::time::Instant;
 
 use super::ClientError;
@@ -125,6 +126,21 @@ impl VescClient {
         .await
     }
 
+    /// Reads what the link already holds (without waiting) and drops every complete
+    /// frame in it, counted as skipped.
+    fn drain_stale(&mut self) -> Result<(), ClientError> {
+        // Reading is cancel-safe, so polling once and dropping the future loses nothing.
+        while let Some(read) = self.link.read_some(&mut self.read_buf).now_or_never() {
+            let n = read?;
+            let bytes = self.read_buf.get(..n).unwrap_or_default();
+            self.decoder.push(bytes);
+        }
+        while self.decoder.next_frame().is_some() {
+            self.stats.skipped_frames += 1;
+        }
+        Ok(())
+    }
+
     /// Sends `cmd` and waits for the first reply `pick` accepts; every other frame is
     /// skipped and counted.
     async fn request<T>(
@@ -133,10 +149,8 @@ impl VescClient {
         what: &'static str,
         pick: impl Fn(Reply) -> Option<T>,
     ) -> Result<T, ClientError> {
-        // Frames already buffered answer an earlier, abandoned request: stale.
-        while self.decoder.next_frame().is_some() {
-            self.stats.skipped_frames += 1;
-        }
+        // Whatever already arrived answers an earlier, abandoned request: stale.
+        self.drain_stale()?;
         self.send(cmd).await?;
         let deadline = Instant::now() + self.timeout;
         loop {

@@ -46,8 +46,26 @@ const fn crc8_table(poly: u8) -> [u8; 256] {
     table
 }
 
+/// `SLICED[k][x]`: the CRC-8 register after byte `x` followed by `k` zero bytes, so eight
+/// input bytes combine with independent lookups instead of a chain of eight dependent ones.
+const fn crc8_sliced(poly: u8) -> [[u8; 256]; 8] {
+    let base = crc8_table(poly);
+    let mut sliced = [[0u8; 256]; 8];
+    sliced[0] = base;
+    let mut k = 1;
+    while k < 8 {
+        let mut i = 0;
+        while i < 256 {
+            sliced[k][i] = base[sliced[k - 1][i] as usize];
+            i += 1;
+        }
+        k += 1;
+    }
+    sliced
+}
+
 static CRC16_XMODEM: [u16; 256] = crc16_table(0x1021);
-static CRC8_07: [u8; 256] = crc8_table(0x07);
+static CRC8_07: [[u8; 256]; 8] = crc8_sliced(0x07);
 
 /// CRC-16/XMODEM of `data` (the VESC frame checksum).
 pub fn crc16_xmodem(data: &[u8]) -> u16 {
@@ -58,8 +76,26 @@ pub fn crc16_xmodem(data: &[u8]) -> u16 {
 
 /// CRC-8 with polynomial 0x07, init 0, MSB first (the KISS/BLHeli_32 telemetry checksum).
 pub fn crc8(data: &[u8]) -> u8 {
-    data.iter()
-        .fold(0u8, |crc, &b| CRC8_07[usize::from(crc ^ b)])
+    let [t0, t1, t2, t3, t4, t5, t6, t7] = &CRC8_07;
+    let mut chunks = data.chunks_exact(8);
+    let mut crc = 0u8;
+    for c in &mut chunks {
+        let &[b0, b1, b2, b3, b4, b5, b6, b7] = c else {
+            continue;
+        };
+        crc = t7[usize::from(crc ^ b0)]
+            ^ t6[usize::from(b1)]
+            ^ t5[usize::from(b2)]
+            ^ t4[usize::from(b3)]
+            ^ t3[usize::from(b4)]
+            ^ t2[usize::from(b5)]
+            ^ t1[usize::from(b6)]
+            ^ t0[usize::from(b7)];
+    }
+    chunks
+        .remainder()
+        .iter()
+        .fold(crc, |crc, &b| t0[usize::from(crc ^ b)])
 }
 
 #[cfg(test)]
@@ -110,7 +146,9 @@ mod tests {
         }
         let run: Vec<u8> = (0..=255u8).rev().chain(0..=255).collect();
         assert_eq!(crc16_xmodem(&run), bitwise16(&run));
-        assert_eq!(crc8(&run), bitwise8(&run));
+        for len in 0..run.len() {
+            assert_eq!(crc8(&run[..len]), bitwise8(&run[..len]), "length {len}");
+        }
         for b in 0..=255u8 {
             assert_eq!(crc16_xmodem(&[b]), bitwise16(&[b]));
             assert_eq!(crc8(&[b]), bitwise8(&[b]));

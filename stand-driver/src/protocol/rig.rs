@@ -344,7 +344,7 @@ pub enum RigError {
 // ---------------------------------------------------------------------------------------
 // Checksum and line framing
 
-/// The two uppercase hex digits of a line body's checksum.
+/// The checksum of a line body (the bytes before `*`), written as two hex digits after `*`.
 pub fn checksum(body: &[u8]) -> u8 {
     crc8(body)
 }
@@ -372,10 +372,9 @@ fn finish_line(out: &mut Vec<u8>, start: usize) {
 /// Checks printable ASCII and the checksum; returns the body. Trailing CR/LF are ignored.
 fn verified_body(line: &[u8]) -> Result<&[u8], RigError> {
     let line = trim_terminators(line);
-    if let Some((column, &byte)) = line
-        .iter()
-        .enumerate()
-        .find(|&(_, &b)| !(0x20..0x7F).contains(&b))
+    let printable = |b: &u8| (0x20..0x7F).contains(b);
+    if !line.iter().all(printable)
+        && let Some((column, &byte)) = line.iter().enumerate().find(|(_, b)| !printable(b))
     {
         return Err(RigError::NotAscii { byte, column });
     }

@@ -134,9 +134,7 @@ pub struct RunMeta {
 /// `t` (since the Unix epoch) as RFC 3339 UTC with millisecond precision,
 /// e.g. `2026-12-14T20:22:43.123Z`.
 pub fn rfc3339_utc(t: std::time::SystemTime) -> String {
-    let d = t
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap_or_default();
+    let d = t.duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
     let secs = d.as_secs();
     let days = (secs / 86_400) as i64;
     let rem = secs % 86_400;

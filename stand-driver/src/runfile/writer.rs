@@ -38,18 +38,54 @@ impl Channel {
 
 /// The measured channels, in column order (indices into [`RawRow::channels`]).
 pub const CHANNELS: [Channel; 12] = [
-    Channel { name: "Thrust", unit: "N" },
-    Channel { name: "Torque", unit: "N·m" },
-    Channel { name: "Voltage", unit: "V" },
-    Channel { name: "Current", unit: "A" },
-    Channel { name: "Motor Electrical Speed", unit: "RPM" },
-    Channel { name: "Motor Optical Speed", unit: "RPM" },
-    Channel { name: "Electrical Power", unit: "W" },
-    Channel { name: "Mechanical Power", unit: "W" },
-    Channel { name: "Temperature", unit: "°C" },
-    Channel { name: "Vibration", unit: "m/s²" },
-    Channel { name: "Motor Current", unit: "A" },
-    Channel { name: "Motor Voltage", unit: "V" },
+    Channel {
+        name: "Thrust",
+        unit: "N",
+    },
+    Channel {
+        name: "Torque",
+        unit: "N·m",
+    },
+    Channel {
+        name: "Voltage",
+        unit: "V",
+    },
+    Channel {
+        name: "Current",
+        unit: "A",
+    },
+    Channel {
+        name: "Motor Electrical Speed",
+        unit: "RPM",
+    },
+    Channel {
+        name: "Motor Optical Speed",
+        unit: "RPM",
+    },
+    Channel {
+        name: "Electrical Power",
+        unit: "W",
+    },
+    Channel {
+        name: "Mechanical Power",
+        unit: "W",
+    },
+    Channel {
+        name: "Temperature",
+        unit: "°C",
+    },
+    Channel {
+        name: "Vibration",
+        unit: "m/s²",
+    },
+    Channel {
+        name: "Motor Current",
+        unit: "A",
+    },
+    Channel {
+        name: "Motor Voltage",
+        unit: "V",
+    },
 ];
 
 /// The command column's header for a unit: `ESC duty (%)` or `ESC signal (µs)`.
@@ -109,9 +145,29 @@ impl StepSummary {
     pub fn thrust_n(&self) -> Option<f64> {
         self.mean[0]
     }
+    /// Standard deviation of the thrust over the window, N.
+    pub fn thrust_std_n(&self) -> Option<f64> {
+        self.std[0]
+    }
+    /// Mean torque, N·m.
+    pub fn torque_nm(&self) -> Option<f64> {
+        self.mean[1]
+    }
+    /// Mean battery voltage, V.
+    pub fn voltage_v(&self) -> Option<f64> {
+        self.mean[2]
+    }
+    /// Mean battery current, A.
+    pub fn current_a(&self) -> Option<f64> {
+        self.mean[3]
+    }
     /// Mean optical speed, r/min.
     pub fn speed_rpm(&self) -> Option<f64> {
         self.mean[5]
+    }
+    /// Mean motor (armature) voltage, V (VESC stands).
+    pub fn motor_voltage_v(&self) -> Option<f64> {
+        self.mean[11]
     }
 }
 
@@ -200,11 +256,7 @@ impl RunWriter {
     /// Appends a raw row; flushes every [`FLUSH_EVERY`] rows.
     pub fn raw(&mut self, row: &RawRow) -> Result<(), RunFileError> {
         self.line.clear();
-        let _ = write!(
-            self.line,
-            "{:.6},{},{}",
-            row.t_s, row.step, row.phase
-        );
+        let _ = write!(self.line, "{:.6},{},{}", row.t_s, row.step, row.phase);
         push_opt(&mut self.line, Some(command_column(self.unit, row.command)));
         for v in row.channels {
             push_opt(&mut self.line, v);

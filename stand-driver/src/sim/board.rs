@@ -51,7 +51,9 @@ impl Default for BoardConfig {
             max_sample_rate_hz: 2000.0,
             throttle_watchdog_s: f64::from(DEFAULT_WATCHDOG_MS) * 1e-3,
             esc_arming_s: 2.0,
-            tx_buffer_bytes: 16 * 1024,
+            // Generous: in-process links drain it every millisecond, so it only fills when the
+            // host stops reading or the service thread is starved.
+            tx_buffer_bytes: 256 * 1024,
         }
     }
 }

@@ -25,10 +25,17 @@
 //! * [`Pacer`] ([`pace`]): bytes no faster than baud/10 per second.
 //! * [`VirtualRig`] ([`runner`]): serves a `Rig` in real time on two links:
 //!   `VirtualRig::spawn(VirtualRigConfig::preset("15x8", seed)?)` (or
-//!   `VirtualRig::preset("15x8", seed)`), then `connect_esc()` / `connect_board()` →
-//!   [`crate::transport::Link`] over `tokio::io::duplex`, or `serve_esc_pty()` /
-//!   `serve_board_pty()` → the slave path of a pseudo-terminal ([`pty`]). `truth()`,
-//!   `with_rig(|rig| …)` to inspect or disturb the running rig, `shutdown()`.
+//!   `VirtualRig::preset("15x8", seed)`; `pacing: Some(Pacing { esc_baud, board_baud })`
+//!   to pace), then `connect_esc()` / `connect_board()` / `connect(Port)` →
+//!   `Result<`[`crate::transport::Link`]`, SimError>` over `tokio::io::duplex`, or
+//!   `serve_esc_pty()` / `serve_board_pty()` → the slave path of a pseudo-terminal
+//!   ([`pty`]). A new connection to a port replaces the previous one (which sees end of
+//!   stream). `truth()`, `now_s()`, `with_rig(|rig| …)` to inspect or disturb the running
+//!   rig (e.g. `rig.esc().last_control_command()`, `rig.bench_mut().set_jammed(true)`),
+//!   `shutdown()` (also on drop).
+//!
+//! Simulated time is wall-clock time since `spawn` for the [`VirtualRig`]; tests that need
+//! no real time drive a [`Rig`] directly and run faster than real time.
 
 pub mod bench;
 pub mod board;

@@ -133,6 +133,12 @@ impl Rig {
             .handle(now, &self.bench, &mut self.sensors, bytes, out);
     }
 
+    /// Whether the board needs time to pass on its own (streaming, or armed with its PWM
+    /// watchdog running).
+    pub fn board_active(&self) -> bool {
+        self.board.streaming() || self.board.armed()
+    }
+
     /// Moves the sample lines streamed so far to `out`.
     pub fn take_board_output(&mut self, out: &mut Vec<u8>) {
         out.append(&mut self.board_out);

@@ -30,6 +30,8 @@ use crate::transport::Link;
 const DUPLEX_BUFFER: usize = 64 * 1024;
 /// Output that cannot be written for this long is dropped (nobody is reading).
 const WRITE_STALL: Duration = Duration::from_millis(200);
+/// Period at which an idle link keeps the physics current.
+const IDLE_TICK: Duration = Duration::from_millis(50);
 /// Bytes released per paced write.
 const PACE_CHUNK: usize = 16;
 
@@ -303,22 +305,29 @@ async fn serve(
     baud: Option<u32>,
 ) {
     let mut conn: Option<Conn> = None;
-    let mut tick = tokio::time::interval(Duration::from_millis(1));
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut fast = tokio::time::interval(Duration::from_millis(1));
+    fast.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut slow = tokio::time::interval(IDLE_TICK);
+    slow.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut pace_in = baud.map(Pacer::new);
     let mut pace_out = baud.map(Pacer::new);
     let mut buf = vec![0u8; 4096];
     let mut out = Vec::new();
     loop {
-        let event = match conn.as_mut() {
-            None => Event::Endpoint(rx.recv().await),
-            Some(c) => {
-                tokio::select! {
-                    ep = rx.recv() => Event::Endpoint(ep),
-                    r = c.read(&mut buf) => Event::Read(r),
-                    _ = tick.tick(), if port == Port::Board => Event::Tick,
+        // A streaming or armed board needs time to pass every millisecond (samples, the PWM
+        // watchdog); otherwise the physics is kept current at a slow pace, so that a
+        // request after a long idle does not have hours of steps to catch up.
+        let ticking = port == Port::Board && shared.lock().board_active();
+        let event = tokio::select! {
+            ep = rx.recv() => Event::Endpoint(ep),
+            r = async {
+                match conn.as_mut() {
+                    Some(c) => c.read(&mut buf).await,
+                    None => std::future::pending().await,
                 }
-            }
+            } => Event::Read(r),
+            _ = fast.tick(), if ticking => Event::Tick,
+            _ = slow.tick() => Event::Tick,
         };
         match event {
             Event::Endpoint(None) => return,
@@ -360,7 +369,9 @@ async fn serve(
                 let now = shared.now_s();
                 let mut rig = shared.lock();
                 rig.advance_to(now);
-                rig.take_board_output(&mut out);
+                if port == Port::Board {
+                    rig.take_board_output(&mut out);
+                }
             }
         }
         if out.is_empty() {

@@ -45,10 +45,14 @@ pub struct SweepConfig {
     pub control_period_s: f64,
     /// ESC poll period, s (VESC Tool polls at 50 Hz).
     pub esc_poll_period_s: f64,
+    /// Longest wait for one ESC poll, s: the loop must not stall the rig samples and the
+    /// heartbeat for long (a 115200-baud round trip takes ≈ 3 ms).
+    pub esc_poll_timeout_s: f64,
 }
 
 impl SweepConfig {
-    /// A configuration with the default tick (5 ms), ESC poll (20 ms) and a tare.
+    /// A configuration with the default tick (5 ms), ESC poll (every 20 ms, 100 ms
+    /// timeout) and a tare.
     pub fn new(plan: SweepPlan, limits: Limits) -> Self {
         Self {
             plan,
@@ -56,6 +60,7 @@ impl SweepConfig {
             tare: true,
             control_period_s: 0.005,
             esc_poll_period_s: 0.02,
+            esc_poll_timeout_s: 0.1,
         }
     }
 }
@@ -216,9 +221,12 @@ pub enum SweepError {
         /// How the stand drives the motor.
         kind: &'static str,
     },
-    /// The stand failed while being prepared (nothing was spinning).
+    /// The stand failed while being prepared (nothing was spinning; zero was sent again).
     #[error("preparing the stand: {0}")]
     Prepare(#[from] ClientError),
+    /// Interrupted while preparing (nothing was spinning; zero was sent again).
+    #[error("interrupted while preparing the stand")]
+    Interrupted,
 }
 
 /// Per-step accumulators for the [`CHANNELS`](crate::runfile::CHANNELS) and the time.
@@ -239,6 +247,84 @@ impl Accumulator {
             }
         }
     }
+}
+
+/// Maps the board's clock onto the host's: the smallest `arrival − board time` seen is the
+/// least-delayed sample. It may grow by 100 ppm of elapsed time, so that a board clock
+/// running slow is followed too.
+#[derive(Debug, Clone, Copy, Default)]
+struct ClockMap {
+    offset: Option<f64>,
+    last_host_s: f64,
+}
+
+impl ClockMap {
+    /// The host time at which a sample stamped `board_s` and received at `host_s` was taken.
+    fn host_time(&mut self, host_s: f64, board_s: f64) -> f64 {
+        let raw = host_s - board_s;
+        let offset = match self.offset {
+            None => raw,
+            Some(o) => (o + 1e-4 * (host_s - self.last_host_s).max(0.0)).min(raw),
+        };
+        self.offset = Some(offset);
+        self.last_host_s = host_s;
+        board_s + offset
+    }
+}
+
+/// A measure window. Samples are attributed by when they were taken, not when they
+/// arrived (links deliver in bursts), so a window closes only once a sample taken after
+/// its end has arrived.
+#[derive(Debug, Clone)]
+struct Window {
+    index: usize,
+    start_s: f64,
+    end_s: Option<f64>,
+    acc: Accumulator,
+}
+
+impl Window {
+    fn contains(&self, t: f64) -> bool {
+        t >= self.start_s && self.end_s.is_none_or(|e| t < e)
+    }
+
+    fn closed_by(&self, t: f64) -> bool {
+        self.end_s.is_some_and(|e| t >= e)
+    }
+
+    fn summary(&self, seq: &Sequencer) -> Option<StepSummary> {
+        let spec = seq.steps().get(self.index)?;
+        let acc = &self.acc;
+        Some(StepSummary {
+            step: self.index,
+            direction: spec.direction,
+            repeat: spec.repeat,
+            command: spec.command(),
+            samples: acc.samples,
+            t_s: acc.time.mean().unwrap_or(0.0),
+            mean: std::array::from_fn(|k| acc.channels[k].mean()),
+            std: std::array::from_fn(|k| acc.channels[k].std()),
+        })
+    }
+}
+
+/// Writes and reports a closed window's summary.
+fn close_window(
+    window: &Window,
+    seq: &Sequencer,
+    writer: &mut Option<&mut RunWriter>,
+    progress: &mut (dyn FnMut(Progress) + Send),
+    summaries: &mut Vec<StepSummary>,
+) -> Result<(), crate::runfile::RunFileError> {
+    let Some(summary) = window.summary(seq) else {
+        return Ok(());
+    };
+    if let Some(w) = writer.as_deref_mut() {
+        w.summary(&summary)?;
+    }
+    progress(Progress::StepDone(Box::new(summary.clone())));
+    summaries.push(summary);
+    Ok(())
 }
 
 /// The ESC's latest reading, as the raw file uses it.
@@ -291,14 +377,19 @@ fn rig_telemetry(s: &RigSample) -> Telemetry {
 fn raw_row(
     t_s: f64,
     seq: &Sequencer,
+    window: Option<&Window>,
     s: &RigSample,
     esc: Option<EscReading>,
 ) -> RawRow {
     let omega = identify::units::rpm_to_rad_s(s.speed_rpm);
+    let (step, phase) = match window {
+        Some(w) => (w.index, Phase::Measure.as_str()),
+        None => (seq.index(), seq.phase().as_str()),
+    };
     RawRow {
         t_s,
-        step: seq.index(),
-        phase: seq.phase().as_str(),
+        step,
+        phase,
         command: seq.command(),
         channels: [
             Some(s.thrust_n),
@@ -343,13 +434,18 @@ pub async fn run_sweep(
             });
         }
     }
-    // Motor stopped while preparing: zero, streaming, tare.
-    stand.ensure_stopped().await?;
-    stand.rig.start_stream().await?;
-    if cfg.tare {
-        stand.rig.tare().await?;
+    // Motor stopped while preparing: zero, streaming, tare, arm. On any failure (or an
+    // interruption) everything is commanded to zero again before reporting.
+    let mut cancel = std::pin::pin!(cancel);
+    let prepared = tokio::select! {
+        biased;
+        () = &mut cancel => Err(SweepError::Interrupted),
+        r = prepare(stand, cfg.tare) => r.map_err(SweepError::Prepare),
+    };
+    if let Err(e) = prepared {
+        let _ = stand.stop().await;
+        return Err(e);
     }
-    stand.arm().await?;
     // Events from before the run (the board's boot notice on connection) are history.
     while stand.rig.take_event().is_some() {}
 
@@ -367,7 +463,8 @@ pub async fn run_sweep(
 
     let mut tick = tokio::time::interval(Duration::from_secs_f64(cfg.control_period_s.max(1e-4)));
     tick.set_missed_tick_behavior(MissedTickBehavior::Skip);
-    let mut acc = Accumulator::default();
+    let mut window: Option<Window> = None;
+    let mut clock = ClockMap::default();
     let mut summaries = Vec::new();
     let mut samples = 0u64;
     let mut commands_sent = 0u64;
@@ -375,7 +472,6 @@ pub async fn run_sweep(
     let mut esc: Option<EscReading> = None;
     let mut next_esc_poll = 0.0;
     let mut esc_last_ok = now();
-    let mut cancel = std::pin::pin!(cancel);
 
     let outcome = 'run: loop {
         tokio::select! {
@@ -402,9 +498,16 @@ pub async fn run_sweep(
                 }
                 let board_t = s.t_s();
                 let t0 = *board_t0.get_or_insert(board_t);
-                let row = raw_row(board_t - t0, &seq, &s, esc);
-                if seq.phase() == Phase::Measure {
-                    acc.push(&row);
+                let taken = clock.host_time(t, board_t);
+                if let Some(w) = window.take_if(|w| w.closed_by(taken))
+                    && let Err(e) = close_window(&w, &seq, &mut writer, progress, &mut summaries)
+                {
+                    break Outcome::Aborted { why: e.to_string() };
+                }
+                let inside = window.as_ref().filter(|w| w.contains(taken));
+                let row = raw_row(board_t - t0, &seq, inside, &s, esc);
+                if let Some(w) = window.as_mut().filter(|w| w.contains(taken)) {
+                    w.acc.push(&row);
                 }
                 if let Some(w) = writer.as_deref_mut()
                     && let Err(e) = w.raw(&row)
@@ -429,28 +532,20 @@ pub async fn run_sweep(
                 for ev in seq.update(t) {
                     match ev {
                         SeqEvent::MeasureStarted(i) => {
-                            acc = Accumulator::default();
-                            progress(Progress::Step { index: i, total, command: seq.step().map_or(0.0, |s| s.command()) });
-                        }
-                        SeqEvent::MeasureEnded(i) => {
-                            let Some(spec) = seq_step(&seq, i) else { continue };
-                            let summary = StepSummary {
-                                step: i,
-                                direction: spec.direction,
-                                repeat: spec.repeat,
-                                command: spec.command(),
-                                samples: acc.samples,
-                                t_s: acc.time.mean().unwrap_or(0.0),
-                                mean: std::array::from_fn(|k| acc.channels[k].mean()),
-                                std: std::array::from_fn(|k| acc.channels[k].std()),
-                            };
-                            if let Some(w) = writer.as_deref_mut()
-                                && let Err(e) = w.summary(&summary)
+                            // A previous window still waiting for its late samples closes now.
+                            if let Some(w) = window.take()
+                                && w.end_s.is_some()
+                                && let Err(e) = close_window(&w, &seq, &mut writer, progress, &mut summaries)
                             {
                                 break 'run Outcome::Aborted { why: e.to_string() };
                             }
-                            progress(Progress::StepDone(Box::new(summary.clone())));
-                            summaries.push(summary);
+                            window = Some(Window { index: i, start_s: t, end_s: None, acc: Accumulator::default() });
+                            progress(Progress::Step { index: i, total, command: seq.step().map_or(0.0, |s| s.command()) });
+                        }
+                        SeqEvent::MeasureEnded(i) => {
+                            if let Some(w) = window.as_mut().filter(|w| w.index == i) {
+                                w.end_s = Some(t);
+                            }
                         }
                         SeqEvent::Finished => break 'run Outcome::Completed,
                     }
@@ -469,7 +564,18 @@ pub async fn run_sweep(
                     && let Some(client) = stand.esc.as_mut()
                 {
                     next_esc_poll = t + cfg.esc_poll_period_s;
-                    match client.get_values_selective(ESC_MASK).await {
+                    let poll = tokio::time::timeout(
+                        Duration::from_secs_f64(cfg.esc_poll_timeout_s.max(1e-3)),
+                        client.get_values_selective(ESC_MASK),
+                    );
+                    let polled = poll.await.unwrap_or_else(|_| {
+                        Err(ClientError::Timeout {
+                            link: client.label().to_owned(),
+                            what: "GET_VALUES_SELECTIVE",
+                            timeout_ms: (cfg.esc_poll_timeout_s * 1e3) as u64,
+                        })
+                    });
+                    match polled {
                         Ok((_, v)) => {
                             esc_last_ok = now();
                             esc = Some(esc_reading(&v));
@@ -498,15 +604,49 @@ pub async fn run_sweep(
     // Zero FIRST, whatever happened.
     safety.disarm();
     let stop_errors: Vec<String> = stand.stop().await.iter().map(ToString::to_string).collect();
+    // Then a window that ended but still waits for its last samples is finished: briefly
+    // from the rig if the run completed, with what it has otherwise.
+    let mut outcome = outcome;
+    if let Some(w) = window.as_mut()
+        && w.end_s.is_some()
+    {
+        if outcome.is_completed() {
+            let deadline = Instant::now() + Duration::from_millis(250);
+            while let Ok(Ok(s)) = tokio::time::timeout_at(deadline, stand.rig.next_sample()).await {
+                let board_t = s.t_s();
+                let taken = clock.host_time(now(), board_t);
+                if w.closed_by(taken) {
+                    break;
+                }
+                let t0 = board_t0.unwrap_or(board_t);
+                let row = raw_row(board_t - t0, &seq, Some(w), &s, esc);
+                w.acc.push(&row);
+                samples += 1;
+                if let Some(wr) = writer.as_deref_mut() {
+                    let _ = wr.raw(&row);
+                }
+            }
+        }
+        if let Err(e) = close_window(w, &seq, &mut writer, progress, &mut summaries)
+            && outcome.is_completed()
+        {
+            outcome = Outcome::Aborted { why: e.to_string() };
+        }
+    }
     if let Some(w) = writer {
         let _ = w.flush();
     }
     let outcome = match outcome {
         // An ESC link cut-off while polling is reported as the link loss it is.
-        Outcome::CutOff { cutoff } if cutoff.reason == CutoffReason::LinkSilent => Outcome::LinkLost {
-            link: "rig".to_owned(),
-            message: format!("no telemetry for {:.2} s (limit {:.2} s)", cutoff.value, cutoff.limit),
-        },
+        Outcome::CutOff { cutoff } if cutoff.reason == CutoffReason::LinkSilent => {
+            Outcome::LinkLost {
+                link: "rig".to_owned(),
+                message: format!(
+                    "no telemetry for {:.2} s (limit {:.2} s)",
+                    cutoff.value, cutoff.limit
+                ),
+            }
+        }
         o => o,
     };
     progress(Progress::Finished(outcome.clone()));
@@ -520,6 +660,47 @@ pub async fn run_sweep(
     })
 }
 
-fn seq_step(seq: &Sequencer, i: usize) -> Option<super::plan::StepSpec> {
-    seq.steps().get(i).copied()
+/// Zero, streaming, tare (motor stopped), arm.
+async fn prepare(stand: &mut Stand, tare: bool) -> Result<(), ClientError> {
+    stand.ensure_stopped().await?;
+    stand.rig.start_stream().await?;
+    if tare {
+        stand.rig.tare().await?;
+    }
+    stand.arm().await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clock_map_takes_the_least_delayed_sample() {
+        let mut c = ClockMap::default();
+        // Board clock 100 s behind the host; arrivals delayed by 5, 1, 30, 2 ms.
+        let taken = [
+            c.host_time(100.005, 0.0),
+            c.host_time(100.011, 0.010),
+            c.host_time(100.050, 0.020),
+            c.host_time(100.032, 0.030),
+        ];
+        // After the 1 ms sample the estimate is within 1 ms of the truth.
+        for (t, truth) in taken[1..].iter().zip([100.010, 100.020, 100.030]) {
+            assert!((t - truth).abs() < 1.01e-3, "{t} vs {truth}");
+        }
+    }
+
+    #[test]
+    fn a_window_keeps_what_was_taken_inside_it() {
+        let w = Window {
+            index: 0,
+            start_s: 1.0,
+            end_s: Some(2.0),
+            acc: Accumulator::default(),
+        };
+        assert!(!w.contains(0.999) && w.contains(1.0) && w.contains(1.999));
+        assert!(!w.contains(2.0) && w.closed_by(2.0) && !w.closed_by(1.5));
+        let open = Window { end_s: None, ..w };
+        assert!(open.contains(1e9) && !open.closed_by(1e9));
+    }
 }

@@ -324,12 +324,7 @@ impl SweepPlan {
                 })
                 .collect(),
             Shape::List { values } => values.iter().map(|&v| (v, v, self.settle_s)).collect(),
-            Shape::Ramp {
-                from,
-                to,
-                bins,
-                ..
-            } => (0..*bins)
+            Shape::Ramp { from, to, bins, .. } => (0..*bins)
                 .map(|i| {
                     let a = from + (to - from) * i as f64 / *bins as f64;
                     let b = from + (to - from) * (i + 1) as f64 / *bins as f64;
@@ -347,12 +342,18 @@ impl SweepPlan {
         let is_ramp = matches!(self.shape, Shape::Ramp { .. });
         let mut out = Vec::new();
         for repeat in 0..self.repeats {
-            let mut pass: Vec<(f64, f64, f64, Direction)> =
-                up.iter().map(|&(a, b, s)| (a, b, s, Direction::Up)).collect();
+            let mut pass: Vec<(f64, f64, f64, Direction)> = up
+                .iter()
+                .map(|&(a, b, s)| (a, b, s, Direction::Up))
+                .collect();
             if self.up_down {
                 if is_ramp {
                     // The way down is the same ramp reversed, continuous from the top.
-                    pass.extend(up.iter().rev().map(|&(a, b, _)| (b, a, 0.0, Direction::Down)));
+                    pass.extend(
+                        up.iter()
+                            .rev()
+                            .map(|&(a, b, _)| (b, a, 0.0, Direction::Down)),
+                    );
                 } else {
                     // The top step is not repeated.
                     pass.extend(
@@ -390,7 +391,9 @@ impl SweepPlan {
             message,
         };
         let text = std::fs::read_to_string(path).map_err(|e| file_err(e.to_string()))?;
-        let is_toml = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"));
+        let is_toml = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("toml"));
         let plan = if is_toml {
             Self::from_toml(&text).map_err(file_err)?
         } else {
@@ -416,7 +419,11 @@ impl SweepPlan {
     /// Estimated duration, s, without slew limits.
     pub fn duration_s(&self) -> f64 {
         self.steps()
-            .map(|s| s.iter().map(|s| s.settle_s + s.measure_s + s.cooldown_s).sum())
+            .map(|s| {
+                s.iter()
+                    .map(|s| s.settle_s + s.measure_s + s.cooldown_s)
+                    .sum()
+            })
             .unwrap_or(0.0)
     }
 }

@@ -61,7 +61,11 @@ const REACHED: f64 = 1e-9;
 impl Sequencer {
     /// A sequencer for `steps` whose "motor stopped" command is `zero`.
     pub fn new(steps: Vec<StepSpec>, zero: f64, slew_per_s: Option<f64>) -> Self {
-        let phase = if steps.is_empty() { Phase::Stop } else { Phase::Settle };
+        let phase = if steps.is_empty() {
+            Phase::Stop
+        } else {
+            Phase::Settle
+        };
         Self {
             steps,
             index: 0,
@@ -217,7 +221,9 @@ mod tests {
     #[test]
     fn steps_settle_then_measure_then_stop() {
         let plan = SweepPlan {
-            shape: Shape::List { values: vec![0.2, 0.4] },
+            shape: Shape::List {
+                values: vec![0.2, 0.4],
+            },
             settle_s: 0.5,
             measure_s: 0.25,
             ..SweepPlan::default()

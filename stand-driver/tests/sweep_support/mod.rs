@@ -8,9 +8,7 @@ use std::time::Duration;
 
 use stand_driver::client::{RigClient, Stand, VescClient};
 use stand_driver::protocol::vesc::Command;
-use stand_driver::runfile::{
-    AirMeta, EscMeta, MotorMeta, OutcomeMeta, PropellerMeta, RunMeta,
-};
+use stand_driver::runfile::{AirMeta, EscMeta, MotorMeta, OutcomeMeta, PropellerMeta, RunMeta};
 use stand_driver::safety::Limits;
 use stand_driver::sim::{Rig, VirtualRig};
 use stand_driver::sweep::plan::SweepPlan;
