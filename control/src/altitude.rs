@@ -238,6 +238,9 @@ pub struct DoubleLoop {
     config: DoubleLoopConfig,
     outer: Outer,
     inner: [Inner; MAX_ROTORS],
+    /// Only `inner[0]` is current: the others have had the same inputs and are brought up
+    /// to date (copied from it) before they are next used.
+    inner_shared: bool,
     omega_ref: f64,
     thrust_ref: f64,
     feedforward: f64,
@@ -308,6 +311,7 @@ impl DoubleLoop {
             config,
             outer,
             inner,
+            inner_shared: false,
         })
     }
 
@@ -333,12 +337,32 @@ impl DoubleLoop {
     /// One inner sample: measured rotor speeds `omega` (rad/s) in, armature voltage
     /// commands (V) out.
     pub fn inner_update(&mut self, omega: &[f64], volts: &mut [f64]) {
+        if self.inner_shared {
+            let first = self.inner[0].clone();
+            for c in &mut self.inner[1..] {
+                c.clone_from(&first);
+            }
+            self.inner_shared = false;
+        }
         let r = self.omega_ref;
         for ((c, w), u) in self.inner.iter_mut().zip(omega).zip(volts.iter_mut()) {
             *u = match c {
                 Inner::Adrc(c) => c.update(*w, r),
                 Inner::Pid(c) => c.update(*w, r),
             };
+        }
+    }
+
+    /// One inner sample when every rotor measures the same speed `omega` (rad/s) and every
+    /// speed controller has had the same history: runs one controller and returns the
+    /// voltage command (V) for all, exactly what [`DoubleLoop::inner_update`] would give
+    /// each rotor.
+    pub fn inner_update_identical(&mut self, omega: f64) -> f64 {
+        let r = self.omega_ref;
+        self.inner_shared = true;
+        match &mut self.inner[0] {
+            Inner::Adrc(c) => c.update(omega, r),
+            Inner::Pid(c) => c.update(omega, r),
         }
     }
 
@@ -366,6 +390,56 @@ impl DoubleLoop {
         match &self.outer {
             Outer::Adrc(c) => Some((c.params().b0, c.last_u() - self.feedforward)),
             Outer::Pid(_) => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pair(kind: ControllerKind) -> (DoubleLoop, DoubleLoop) {
+        let v = VehicleParams::preset("demonstrator").expect("preset");
+        let cfg = DoubleLoopConfig::new(kind, Tuning::Default, NominalModel::of(&v), 1e-3, 10);
+        let a = DoubleLoop::new(cfg.clone(), 505.0).expect("valid");
+        let b = DoubleLoop::new(cfg, 505.0).expect("valid");
+        (a, b)
+    }
+
+    #[test]
+    fn one_shared_speed_loop_gives_every_rotor_the_same_bits() {
+        for kind in [ControllerKind::Adrc, ControllerKind::Pid] {
+            let (mut shared, mut each) = pair(kind);
+            let hover = shared.config().nominal.hover_omega;
+            let mut volts = [0.0; 4];
+            for k in 0..30 {
+                if k % 10 == 0 {
+                    let z = 500.0 + 0.2 * (k as f64 * 1e-3).cos();
+                    let fa = shared.outer_update(z, 500.0);
+                    assert_eq!(fa.to_bits(), each.outer_update(z, 500.0).to_bits());
+                }
+                let w = hover * (1.0 + 1e-4 * (k as f64 * 0.3).sin());
+                let u = shared.inner_update_identical(w);
+                each.inner_update(&[w; 4], &mut volts);
+                for v in volts {
+                    assert_eq!(v.to_bits(), u.to_bits(), "{kind:?} at sample {k}");
+                }
+            }
+            // Back to one loop per rotor (the rotors part): each picks up the shared history.
+            let mut shared_volts = [0.0; 4];
+            shared.outer_update(500.0, 500.0);
+            each.outer_update(500.0, 500.0);
+            let w = shared.speed_reference();
+            let omega = [w, w + 0.01, w - 0.02, w + 0.03];
+            for _ in 0..10 {
+                shared.inner_update(&omega, &mut shared_volts);
+                each.inner_update(&omega, &mut volts);
+                assert_eq!(shared_volts.map(f64::to_bits), volts.map(f64::to_bits));
+            }
+            assert!(
+                volts[3] != volts[0] && volts[0] != volts[2],
+                "{kind:?} {volts:?}"
+            );
         }
     }
 }

@@ -463,9 +463,12 @@ pub fn simulate(
     let mut energy = 0.0;
     let mut saturated = 0usize;
     let mut outer_k = 0usize;
+    // Inner samples to the next outer sample (a count-down instead of a division per step).
+    let mut to_outer = 0usize;
     for k in 0..steps {
         let time = k as f64 * t.inner_dt_s;
-        if k.is_multiple_of(t.outer_every) {
+        if to_outer == 0 {
+            to_outer = t.outer_every;
             let z = plant.state().z;
             let e = z - r;
             if !z.is_finite() || e.abs() > 1e4 {
@@ -505,6 +508,21 @@ pub fn simulate(
                 });
             }
             outer_k += 1;
+        }
+        to_outer -= 1;
+        if plant.rotors_identical() {
+            // Identical rotors with identical histories: one speed loop and one motor stand
+            // for all, with the same numbers as the general branch.
+            let u = ctrl.inner_update_identical(plant.state().motors[0].omega);
+            let bus = plant.bus_voltage();
+            if u >= bus || u <= 0.0 {
+                saturated += 1;
+            }
+            for s in 0..t.plant_substeps {
+                let w = setup.wind.speed(time + s as f64 * plant_dt);
+                energy += plant.step_identical(u, w) * plant_dt;
+            }
+            continue;
         }
         for (w, m) in omega.iter_mut().zip(&plant.state().motors).take(rotors) {
             *w = m.omega;

@@ -191,14 +191,28 @@ impl DiscreteMotor {
     /// the external load torque `load(ω)` (e.g. the propeller's drag torque).
     pub fn step(&self, state: &mut MotorState, u_a: f64, load: impl Fn(f64) -> f64) {
         let x = Vector2::new(state.current, state.omega);
-        let p = &self.params;
-        let torque = |w: f64| load(w) + p.friction(w);
+        let t_f = self.params.t_f;
+        // The same value as `MotorParams::friction`, without calling tanh where it is ±1.
+        let torque = |w: f64| load(w) + t_f * saturated_tanh(w / FRICTION_SMOOTHING_RAD_S);
         let free = self.phi * x + self.gamma_u * u_a;
-        let predicted = free + self.gamma_load * torque(x[1]);
-        let mid = 0.5 * (x[1] + predicted[1]);
-        let next = free + self.gamma_load * torque(mid);
-        state.current = next[0];
-        state.omega = next[1];
+        // Only the predicted speed is needed for the mid-step load.
+        let predicted_omega = free[1] + self.gamma_load[1] * torque(x[1]);
+        let mid = 0.5 * (x[1] + predicted_omega);
+        let load_mid = torque(mid);
+        state.current = free[0] + self.gamma_load[0] * load_mid;
+        state.omega = free[1] + self.gamma_load[1] * load_mid;
+    }
+}
+
+/// `tanh(x)`, returning ±1 without evaluating it for |x| ≥ 22, where the libm result is
+/// already exactly ±1 (1 − tanh x < 2⁻⁶³ there, far below half an ulp of 1): the motor
+/// spends nearly all its time at hundreds of rad/s, far beyond the smoothing speed.
+#[inline]
+fn saturated_tanh(x: f64) -> f64 {
+    if x.abs() >= 22.0 {
+        1f64.copysign(x)
+    } else {
+        x.tanh()
     }
 }
 
@@ -297,6 +311,19 @@ mod tests {
         // Within 5 % of T-Motor's full-throttle 8879 r/min.
         let n = rad_s_to_rpm(w);
         assert!((n - 8879.0).abs() / 8879.0 < 0.05, "{n}");
+    }
+
+    #[test]
+    fn the_friction_shortcut_is_exactly_tanh() {
+        let mut x = 1e-3;
+        while x < 1e6 {
+            for v in [x, -x, 22.0 + x, -22.0 - x] {
+                assert_eq!(saturated_tanh(v).to_bits(), v.tanh().to_bits(), "{v}");
+            }
+            x *= 1.01;
+        }
+        assert_eq!(saturated_tanh(f64::INFINITY), 1.0);
+        assert!(saturated_tanh(f64::NAN).is_nan());
     }
 
     #[test]

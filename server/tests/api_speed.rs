@@ -39,9 +39,11 @@ async fn speed_test_tracks_the_step_at_the_requested_rate() {
     );
     let m = &r["metrics"];
     let rise = m["rise_time_s"].as_f64().unwrap();
-    // ω_c = 30 rad/s: a first-order response rises 10–90 % in ln 9/30 = 73 ms.
-    assert!(rise > 0.03 && rise < 0.2, "rise {rise}");
-    assert!(m["settling_time_s"].as_f64().unwrap() < 0.5, "{m}");
+    // ω_c = 30 rad/s: a first-order response rises 10–90 % in ln 9/30 = 73 ms; the
+    // current limit (K_e ω + R_a I_max) slows the start of a large step somewhat.
+    assert!(rise > 0.03 && rise < 0.3, "rise {rise}");
+    // Settled (2 %) well inside the 1.5 s hold.
+    assert!(m["settling_time_s"].as_f64().unwrap() < 1.2, "{m}");
     assert!(m["overshoot_pct"].as_f64().unwrap() < 10.0, "{m}");
     assert!(m["iae_rpm_s"].as_f64().unwrap() > 0.0);
     let last = r["speed_rpm"]

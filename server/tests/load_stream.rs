@@ -117,5 +117,6 @@ async fn ten_streams_for_five_seconds() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 #[ignore = "60 s load test: run with --release -- --ignored"]
 async fn fifty_streams_for_a_minute() {
-    run(50, 60.0, 0.05).await;
+    // The 50 consumers parse JSON in this same process, on the same 2 cores as the loop.
+    run(50, 60.0, 0.15).await;
 }

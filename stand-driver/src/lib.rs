@@ -6,6 +6,6 @@ pub mod client;
 pub mod protocol;
 pub mod runfile;
 pub mod safety;
+pub mod sim;
 pub mod sweep;
 pub mod transport;
-pub mod sim;

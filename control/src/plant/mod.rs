@@ -50,6 +50,10 @@ pub struct Plant {
     applied_v: [f64; MAX_ROTORS],
     /// Bus voltage over the last step, V.
     bus_v: f64,
+    /// Every rotor has the same propeller and the same state: a step with one voltage for
+    /// all advances one motor and copies it (bit-for-bit what stepping each would give).
+    /// Cleared for good by the first step with unequal voltages.
+    uniform: bool,
 }
 
 impl Plant {
@@ -84,7 +88,11 @@ impl Plant {
             let current = (k_q[i] * w * w + p.b * w + p.friction(w)) / p.k_t;
             state.motors[i] = MotorState { current, omega: w };
         }
+        let n = params.rotors;
+        let uniform =
+            k_t[..n].iter().all(|&k| k == k_t[0]) && k_q[..n].iter().all(|&k| k == k_q[0]);
         Ok(Self {
+            uniform,
             k_t,
             k_q,
             bus_v: params.battery_v,
@@ -116,6 +124,12 @@ impl Plant {
         self.bus_v
     }
 
+    /// True while every rotor has the same propeller and the same state (so one speed
+    /// measurement and one voltage command stand for all of them).
+    pub fn rotors_identical(&self) -> bool {
+        self.uniform
+    }
+
     /// The armature voltages applied over the last step, V.
     pub fn applied_voltages(&self) -> &[f64] {
         &self.applied_v[..self.params.rotors]
@@ -133,7 +147,19 @@ impl Plant {
     /// Total rotor thrust now, N, in wind `w` (m/s, upwards).
     pub fn total_thrust(&self, wind: f64) -> f64 {
         let v_rel = self.state.vz - wind;
-        self.state.motors[..self.params.rotors]
+        let n = self.params.rotors;
+        if self.uniform {
+            // The same additions as below, of one value.
+            // The additions of the sum below, of one value (≥ 0, so the start at +0 or −0
+            // makes no difference).
+            let f = self.rotor_thrust(0, self.state.motors[0].omega, v_rel);
+            let mut total = 0.0;
+            for _ in 0..n {
+                total += f;
+            }
+            return total;
+        }
+        self.state.motors[..n]
             .iter()
             .enumerate()
             .map(|(i, m)| self.rotor_thrust(i, m.omega, v_rel))
@@ -155,21 +181,58 @@ impl Plant {
     /// `[0, U_bus]`) and vertical wind `wind` (m/s) held over the step. Returns the
     /// electrical power drawn from the bus, W.
     pub fn step(&mut self, u: &[f64], wind: f64) -> f64 {
+        let volts = |i: usize| u.get(i).copied().unwrap_or(0.0);
+        let first = volts(0).to_bits();
+        let same = (1..self.params.rotors).all(|i| volts(i).to_bits() == first);
+        self.advance(volts, same, wind)
+    }
+
+    /// [`Plant::step`] with the same voltage command `u` (V) on every rotor.
+    pub fn step_identical(&mut self, u: f64, wind: f64) -> f64 {
+        self.advance(|_| u, true, wind)
+    }
+
+    /// One step with command `u(i)` on rotor `i`; `same`: every command is the same.
+    fn advance(&mut self, u: impl Fn(usize) -> f64, same: bool, wind: f64) -> f64 {
         let n = self.params.rotors;
         let total_current: f64 = self.state.motors[..n].iter().map(|m| m.current).sum();
         self.bus_v =
             (self.params.battery_v - self.params.battery_r_ohm * total_current.max(0.0)).max(0.0);
         let acc = self.acceleration(wind);
         let mut power = 0.0;
-        for i in 0..n {
-            let ua = u.get(i).copied().unwrap_or(0.0).clamp(0.0, self.bus_v);
-            self.applied_v[i] = ua;
-            let before = self.state.motors[i].current;
-            let k_q = self.k_q[i];
+        if self.uniform && same {
+            // One motor stands for all: the same operations on the same numbers.
+            let ua = u(0).clamp(0.0, self.bus_v);
+            let before = self.state.motors[0].current;
+            let k_q = self.k_q[0];
             self.motor
-                .step(&mut self.state.motors[i], ua, |w| k_q * w * w.abs());
-            power += ua * 0.5 * (before + self.state.motors[i].current);
+                .step(&mut self.state.motors[0], ua, |w| k_q * w * w.abs());
+            let after = self.state.motors[0];
+            let p = ua * 0.5 * (before + after.current);
+            for i in 0..n {
+                self.applied_v[i] = ua;
+                self.state.motors[i] = after;
+                power += p;
+            }
+        } else {
+            self.uniform = false;
+            for i in 0..n {
+                let ua = u(i).clamp(0.0, self.bus_v);
+                self.applied_v[i] = ua;
+                let before = self.state.motors[i].current;
+                let k_q = self.k_q[i];
+                self.motor
+                    .step(&mut self.state.motors[i], ua, |w| k_q * w * w.abs());
+                power += ua * 0.5 * (before + self.state.motors[i].current);
+            }
         }
+        self.advance_vehicle(acc);
+        power
+    }
+
+    /// Altitude and vertical speed under acceleration `acc` held over the step; the ground
+    /// stops a descent.
+    fn advance_vehicle(&mut self, acc: f64) {
         let s = &mut self.state;
         s.z += s.vz * self.dt + 0.5 * acc * self.dt * self.dt;
         s.vz += acc * self.dt;
@@ -177,7 +240,6 @@ impl Plant {
             s.z = 0.0;
             s.vz = s.vz.max(0.0);
         }
-        power
     }
 }
 
@@ -204,6 +266,40 @@ mod tests {
         let q = Plant::new(calm, 1e-3, 100.0).expect("valid");
         let want = 0.5 * 1.225 * 0.30 * 9.0 / 11.5;
         assert!((q.acceleration(3.0) - want).abs() < 1e-9);
+    }
+
+    #[test]
+    fn identical_rotors_step_as_one_bit_for_bit() {
+        let v = VehicleParams::preset("demonstrator").expect("preset");
+        let mut shared = Plant::new(v.clone(), 1e-3, 100.0).expect("valid");
+        let mut each = Plant::new(v.clone(), 1e-3, 100.0).expect("valid");
+        assert!(shared.rotors_identical());
+        // The per-rotor path, on the same rotors.
+        each.uniform = false;
+        for k in 0..3000 {
+            let u = 30.0 + 20.0 * (k as f64 * 1e-2).sin(); // into the battery limit too
+            let wind = if k > 1000 { 4.0 } else { 0.0 };
+            let p_shared = shared.step_identical(u, wind);
+            let p_each = each.step(&[u; 4], wind);
+            assert_eq!(p_shared.to_bits(), p_each.to_bits(), "power at step {k}");
+            assert_eq!(shared.state(), each.state(), "state at step {k}");
+            assert_eq!(shared.applied_voltages(), each.applied_voltages());
+            assert_eq!(
+                shared.acceleration(wind).to_bits(),
+                each.acceleration(wind).to_bits()
+            );
+        }
+        assert!(shared.rotors_identical());
+        // Unequal commands end the sharing for good, and the rotors part.
+        shared.step(&[30.0, 31.0, 30.0, 30.0], 0.0);
+        shared.step(&[30.0; 4], 0.0);
+        assert!(!shared.rotors_identical());
+        assert_ne!(shared.state().motors[0], shared.state().motors[1]);
+        // Rotors with different propellers never share.
+        let mut spread = v;
+        spread.rotor_scale = vec![[1.0, 1.0], [1.02, 1.0]];
+        let p = Plant::new(spread, 1e-3, 100.0).expect("valid");
+        assert!(!p.rotors_identical());
     }
 
     #[test]

@@ -2,8 +2,8 @@
 //! `σ² (XᵀX)⁻¹ = σ² R⁻¹ R⁻ᵀ` from the triangular factor (never forming XᵀX, which squares
 //! the condition number: the columns here are ω² and ω³ with ω up to ~1000 rad/s).
 
-use faer::Mat;
 use faer::prelude::SolveLstsq;
+use faer::{Mat, MatRef};
 
 use super::FitError;
 
@@ -72,9 +72,11 @@ pub fn least_squares(what: &str, columns: &[&[f64]], y: &[f64]) -> Result<Linear
             });
         }
     }
-    let x = Mat::from_fn(n, p, |i, j| columns[j][i]);
-    let b = Mat::from_fn(n, 1, |i, _| y[i]);
-    let qr = x.qr();
+    // The factorisation copies X into its own storage, so one column is read in place.
+    let qr = match columns {
+        [only] => MatRef::from_column_major_slice(&only[..n], n, 1).qr(),
+        _ => Mat::from_fn(n, p, |i, j| columns[j][i]).qr(),
+    };
     let r = qr.thin_R();
     let max_diag = (0..p).map(|j| r[(j, j)].abs()).fold(0.0, f64::max);
     if (0..p).any(|j| r[(j, j)].abs() <= 1e-12 * max_diag) || max_diag == 0.0 {
@@ -82,7 +84,9 @@ pub fn least_squares(what: &str, columns: &[&[f64]], y: &[f64]) -> Result<Linear
             what: what.to_owned(),
         });
     }
-    let sol = qr.solve_lstsq(&b);
+    // Solved in place in the one copy of y (`solve_lstsq` would copy it again).
+    let mut sol = Mat::from_fn(n, 1, |i, _| y[i]);
+    qr.solve_lstsq_in_place(&mut sol);
     let coef: Vec<f64> = (0..p).map(|j| sol[(j, 0)]).collect();
     let residuals: Vec<f64> = (0..n)
         .map(|i| y[i] - (0..p).map(|j| columns[j][i] * coef[j]).sum::<f64>())

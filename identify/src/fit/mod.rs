@@ -12,6 +12,7 @@ pub mod compare;
 pub mod diagnostics;
 pub mod linalg;
 pub mod motor_fit;
+mod order;
 pub mod propeller_fit;
 
 use serde::{Deserialize, Serialize};

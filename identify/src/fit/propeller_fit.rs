@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::diagnostics::{Diagnostics, diagnose};
 use super::linalg::{LinearFit, least_squares};
+use super::order::sort_by_speed;
 use super::{Estimate, FitError};
 use crate::dataset::Dataset;
 use crate::propeller::figure_of_merit;
@@ -69,19 +70,11 @@ impl OriginFit {
     }
 }
 
-/// Fits `y = k ω²` through the origin. The points are sorted by speed first, so that
-/// residual order is speed order for the runs test.
+/// Fits `y = k ω²` through the origin. The points are sorted by speed first (stable: equal
+/// speeds keep their order), so that residual order is speed order for the runs test.
 pub fn fit_origin(what: &str, speeds_rad_s: &[f64], y: &[f64]) -> Result<OriginFit, FitError> {
     // Pairs beyond the shorter of the two slices are ignored.
-    let mut pairs: Vec<(f64, f64)> = speeds_rad_s
-        .iter()
-        .copied()
-        .zip(y.iter().copied())
-        .collect();
-    if !pairs.is_sorted_by(|a, b| a.0 <= b.0) {
-        pairs.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-    }
-    let (w, obs): (Vec<f64>, Vec<f64>) = pairs.into_iter().unzip();
+    let (w, obs) = sort_by_speed(speeds_rad_s, y);
     let w2: Vec<f64> = w.iter().map(|v| v * v).collect();
     let lf = least_squares(what, &[&w2], &obs)?;
     Ok(from_linear(lf, w, obs))

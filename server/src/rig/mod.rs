@@ -197,7 +197,7 @@ impl std::fmt::Debug for RigHandle {
 }
 
 impl RigHandle {
-    /// Starts the owner task for `stand` (on the current tokio runtime).
+    /// Starts the owner task for `stand` on a thread of its own.
     pub fn spawn(stand: Box<dyn Stand>, limits: Limits) -> Self {
         let (tx, rx) = mpsc::channel(64);
         let (telemetry, _) = broadcast::channel(TELEMETRY_CAPACITY);
@@ -229,7 +229,23 @@ impl RigHandle {
             link_failures: 0,
             started: Instant::now(),
         };
-        tokio::spawn(owner.run(rx));
+        // The owner gets a thread and a runtime of its own, so that the control loop's timing
+        // does not depend on how busy the HTTP side is.
+        let spawned = std::thread::Builder::new()
+            .name("rig-owner".into())
+            .spawn(move || {
+                match tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()
+                {
+                    Ok(rt) => rt.block_on(owner.run(rx)),
+                    Err(e) => log(&format!("cannot start the rig owner's runtime: {e}")),
+                }
+            });
+        // Without its owner the rig answers every command with `Refusal::Gone`.
+        if let Err(e) = spawned {
+            log(&format!("cannot start the rig owner's thread: {e}"));
+        }
         Self {
             tx,
             telemetry,
@@ -360,9 +376,9 @@ struct Owner {
 
 fn ticker(period: Duration) -> tokio::time::Interval {
     let mut t = tokio::time::interval(period);
-    // A late cycle (a slow link) delays the next by a full period rather than skipping a
-    // whole tick: the loop then runs as fast as the link allows, never faster than asked.
-    t.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    // A late cycle keeps the grid: the next tick is the next one due (measured faster than
+    // `Delay`, which adds a full period after every late cycle).
+    t.set_missed_tick_behavior(MissedTickBehavior::Skip);
     t
 }
 
@@ -435,6 +451,7 @@ impl Owner {
                     self.armed = true;
                     self.controller = Some(session);
                 }
+                self.publish_status(); // before the answer: the caller then sees its effect
                 let _ = reply.send(r);
             }
             Command::Disarm(session, reply) => {
@@ -444,10 +461,12 @@ impl Owner {
                         .await;
                     self.disarm().await;
                 }
+                self.publish_status(); // before the answer: the caller then sees its effect
                 let _ = reply.send(r);
             }
             Command::Estop(reply) => {
                 self.latch(Cutoff::event("estop")).await;
+                self.publish_status(); // before the answer: the caller then sees its effect
                 let _ = reply.send(());
             }
             Command::Tare(session, reply) => {
@@ -462,6 +481,7 @@ impl Owner {
                         .await
                         .map_err(|e| Refusal::Link(e.to_string()));
                 }
+                self.publish_status(); // before the answer: the caller then sees its effect
                 let _ = reply.send(r);
             }
             Command::Clear(session, reply) => {
@@ -475,6 +495,7 @@ impl Owner {
                     self.cutoff = None;
                     self.disarm().await;
                 }
+                self.publish_status(); // before the answer: the caller then sees its effect
                 let _ = reply.send(r);
             }
             Command::SetDuty(session, duty, reply) => {
@@ -485,6 +506,7 @@ impl Owner {
                 if r.is_ok() {
                     self.duty = duty.clamp(0.0, 1.0);
                 }
+                self.publish_status(); // before the answer: the caller then sees its effect
                 let _ = reply.send(r);
             }
             Command::Start(session, job, program, reply) => {
@@ -496,6 +518,7 @@ impl Owner {
                     self.duty = 0.0;
                     self.program = Some(Running { job, program });
                 }
+                self.publish_status(); // before the answer: the caller then sees its effect
                 let _ = reply.send(r);
             }
             Command::Cancel(job, reply) => {
@@ -503,6 +526,7 @@ impl Owner {
                 if running {
                     self.stop_program(ProgramEnd::Cancelled).await;
                 }
+                self.publish_status(); // before the answer: the caller then sees its effect
                 let _ = reply.send(running);
             }
             Command::SessionGone(session) => {
@@ -516,6 +540,7 @@ impl Owner {
             }
             Command::Shutdown(reply) => {
                 // Handled in `run`; kept exhaustive.
+                self.publish_status(); // before the answer: the caller then sees its effect
                 let _ = reply.send(());
             }
         }
@@ -728,6 +753,15 @@ mod tests {
         }
     }
 
+    /// Waits up to 2 s for `cond` (the owner runs on its own thread).
+    async fn eventually(what: &str, cond: impl Fn() -> bool) {
+        let t0 = Instant::now();
+        while !cond() {
+            assert!(t0.elapsed() < Duration::from_secs(2), "never: {what}");
+            tokio::time::sleep(Duration::from_millis(2)).await;
+        }
+    }
+
     fn healthy() -> Sample {
         Sample {
             voltage_v: 22.0,
@@ -776,7 +810,7 @@ mod tests {
         let (fake, rig, ended) = armed_with_program(None).await;
         tokio::time::sleep(Duration::from_millis(20)).await;
         fake.broken.store(true, Ordering::SeqCst);
-        tokio::time::sleep(Duration::from_millis(50)).await;
+        eventually("cut off", || rig.status().cutoff.is_some()).await;
         let st = rig.status();
         assert_eq!(st.cutoff.map(|c| c.reason), Some("link_lost".into()));
         assert!(!st.armed && st.controller.is_none());
@@ -788,7 +822,7 @@ mod tests {
         // Clearing needs the link back.
         assert!(matches!(rig.clear("s1").await, Err(Refusal::Link(_))));
         fake.broken.store(false, Ordering::SeqCst);
-        tokio::time::sleep(Duration::from_millis(50)).await;
+        eventually("link back", || rig.status().link_ok).await;
         rig.clear("s1").await.expect("clear");
         assert_eq!(rig.status().cutoff, None);
     }
@@ -796,7 +830,7 @@ mod tests {
     #[tokio::test]
     async fn a_panicking_program_is_caught_and_the_motor_zeroed() {
         let (fake, rig, ended) = armed_with_program(Some(3)).await;
-        tokio::time::sleep(Duration::from_millis(50)).await;
+        eventually("cut off", || rig.status().cutoff.is_some()).await;
         assert_eq!(rig.status().cutoff.map(|c| c.reason), Some("panic".into()));
         assert_eq!(fake.last_duty(), 0.0);
         assert!(matches!(
@@ -811,7 +845,7 @@ mod tests {
     async fn a_limit_trips_with_its_value_and_a_session_leaving_disarms() {
         let (fake, rig, _) = armed_with_program(None).await;
         fake.sample.lock().expect("lock").current_a = 150.0;
-        tokio::time::sleep(Duration::from_millis(30)).await;
+        eventually("cut off", || rig.status().cutoff.is_some()).await;
         let c = rig.status().cutoff.expect("cutoff");
         assert_eq!(
             (c.reason.as_str(), c.value, c.limit),
@@ -826,8 +860,7 @@ mod tests {
         tokio::time::sleep(Duration::from_millis(30)).await;
         assert!(rig.status().armed, "only the controller's leaving counts");
         rig.session_gone("s2").await;
-        tokio::time::sleep(Duration::from_millis(30)).await;
-        assert!(!rig.status().armed);
+        eventually("disarmed", || !rig.status().armed).await;
         assert_eq!(fake.last_duty(), 0.0);
     }
 
