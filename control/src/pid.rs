@@ -86,6 +86,23 @@ impl Pid {
         self.integral = integral.clamp(self.p.u_min, self.p.u_max);
     }
 
+    /// Moves the output limits (e.g. when the supply sags). `u_min == u_max` is allowed
+    /// and holds `u` there; NaN or `u_min > u_max` is rejected and the previous limits are
+    /// kept. The integrator is brought back inside the new range.
+    pub fn set_limits(&mut self, u_min: f64, u_max: f64) -> Result<(), ControlError> {
+        if u_min.is_nan() || u_max.is_nan() || u_min > u_max {
+            return Err(ControlError::InvalidParameter {
+                name: "u_max",
+                value: u_max,
+                why: "must be at least u_min",
+            });
+        }
+        self.p.u_min = u_min;
+        self.p.u_max = u_max;
+        self.integral = self.integral.clamp(u_min, u_max);
+        Ok(())
+    }
+
     /// One sample: measured `y`, reference `r`; returns the limited `u`.
     pub fn update(&mut self, y: f64, r: f64) -> f64 {
         self.update_with_feedforward(y, r, 0.0)

@@ -329,12 +329,16 @@ pub fn render_motor(m: &MotorFit) -> String {
         ));
     }
     if let Some(d) = &m.dynamic {
+        let current = if d.rmse_current_a.is_finite() {
+            format!(", {:.3} A", d.rmse_current_a)
+        } else {
+            String::new()
+        };
         s.push_str(&format!(
-            "  step tests (sample period {:.3} ms, {} LM iterations, RMS error {:.3} rad/s, {:.3} A):\n",
+            "  step tests (sample period {:.3} ms, {} LM iterations, RMS error {:.3} rad/s{current}):\n",
             d.sample_period_s * 1e3,
             d.iterations,
             d.rmse_speed_rad_s,
-            d.rmse_current_a
         ));
         for (n, e) in d.parameters.iter().zip(&d.estimates) {
             s.push_str(&format!("    {n:<4} {:.5e} ± {:.2e}\n", e.value, e.std_err));

@@ -56,7 +56,7 @@ pub struct RigInfo {
 impl RigInfo {
     /// The built-in virtual rig, from its true constants.
     pub fn from_truth(t: &stand_driver::sim::truth::TrueParams, prop: &str) -> Self {
-        let limits = rig::Limits::for_prop(prop);
+        let limits = rig::limits::for_prop(prop);
         Self {
             label: "virtual".into(),
             prop: prop.to_owned(),
@@ -66,7 +66,9 @@ impl RigInfo {
             max_rpm: limits.max_speed_rpm * 0.9,
             loop_rate_hz: 500.0,
             motor_ke_ra: Some((t.k_e_v_s_per_rad, t.r_a_ohm)),
-            loop_current_limit_a: (0.6 * limits.max_current_a).min(t.esc_current_max_a),
+            // The motor current is never below the input current, so a loop that keeps the
+            // motor current under the input limit keeps the input current under it too.
+            loop_current_limit_a: limits.max_current_a.min(0.9 * t.esc_current_max_a),
         }
     }
 }
@@ -155,7 +157,7 @@ impl AppState {
         let (stand, truth) =
             rig::stand_link::LinkedStand::virtual_rig(prop, seed).map_err(SetupError::Rig)?;
         let info = RigInfo::from_truth(&truth, prop);
-        let rig = rig::RigHandle::spawn(Box::new(stand), rig::Limits::for_prop(prop));
+        let rig = rig::RigHandle::spawn(Box::new(stand), rig::limits::for_prop(prop));
         Ok(Self::new(rig, info, storage, security))
     }
 

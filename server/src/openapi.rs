@@ -27,11 +27,20 @@ fn num(desc: &str) -> Value {
 
 /// The document.
 pub fn document() -> Value {
+    // stand-driver's `SweepPlan`; every field is optional (`{}` is the default plan).
     let plan = json!({"type": "object", "additionalProperties": false, "properties": {
-        "kind": {"enum": ["steps"]}, "from": num("first duty 0..1 (0.1)"),
-        "to": num("last duty 0..1 (0.9)"),
+        "kind": {"enum": ["steps", "list", "ramp"], "description": "steps (default), list or ramp"},
+        "from": num("first command (steps, ramp; 0.1)"), "to": num("last command (steps, ramp; 0.9)"),
         "count": {"type": "integer", "minimum": 1, "maximum": 200, "description": "steps (9)"},
-        "settle_s": num("settling per step, s (1.5)"), "measure_s": num("window per step, s (1.0)")}});
+        "values": {"type": "array", "items": {"type": "number"}, "description": "commands (list)"},
+        "duration_s": num("ramp duration, s (ramp)"),
+        "bins": {"type": "integer", "description": "summary windows (ramp; 20)"},
+        "unit": {"enum": ["duty", "throttle_us"], "description": "duty 0..1 (default) or µs"},
+        "settle_s": num("settling per step, s (1.5)"), "measure_s": num("window per step, s (1.0)"),
+        "cooldown_s": num("time at zero after each step, s (0)"),
+        "slew_per_s": num("largest command change per second (0.5 duty/s when omitted)"),
+        "up_down": {"type": "boolean", "description": "back down the same steps (false)"},
+        "repeats": {"type": "integer", "minimum": 1, "description": "passes (1)"}}});
     let sweep = json!({"type": "object", "additionalProperties": false, "properties": {
         "prop": {"type": "string"}, "plan": plan, "label": {"type": "string"}}});
     let speed = json!({"type": "object", "additionalProperties": false, "properties": {

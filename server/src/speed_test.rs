@@ -13,7 +13,7 @@ use tokio::sync::oneshot;
 
 use crate::jobs::JobCtl;
 use crate::rig::{Program, ProgramEnd, Sample};
-use crate::speed_loop::{Ladrc1, Pid, SpeedController};
+use crate::speed_loop::{self, SpeedController};
 
 /// Longest test (pre-step plus hold), s.
 pub const MAX_DURATION_S: f64 = 30.0;
@@ -166,6 +166,30 @@ impl SpeedTestRequest {
         }
         Ok(())
     }
+
+    /// The controller of this request at `rate_hz`, with input gain `b0` when the request
+    /// has none and output `0..=v_max` V; the error says which setting it refused.
+    pub fn controller(
+        &self,
+        rate_hz: f64,
+        b0: f64,
+        v_max: f64,
+    ) -> Result<Box<dyn SpeedController>, String> {
+        let t = 1.0 / rate_hz;
+        let built: Result<Box<dyn SpeedController>, _> = match self.controller {
+            ControllerKind::Adrc => speed_loop::adrc(
+                self.adrc.omega_o,
+                self.adrc.omega_c,
+                self.adrc.b0.unwrap_or(b0),
+                t,
+                v_max,
+            )
+            .map(|c| Box::new(c) as Box<dyn SpeedController>),
+            ControllerKind::Pid => speed_loop::pid(self.pid.kp, self.pid.ki, self.pid.kd, t, v_max)
+                .map(|c| Box::new(c) as Box<dyn SpeedController>),
+        };
+        built.map_err(|e| format!("cannot build the speed controller: {e}"))
+    }
 }
 
 /// The recorded test.
@@ -266,31 +290,19 @@ pub struct SpeedTestProgram {
 }
 
 impl SpeedTestProgram {
-    /// The test of `req` at `rate_hz` with input gain `b0` (used when the request has none),
-    /// output up to `v_max` volts and, when `current_limit = (K_e, R_a, I_max)` is known, at
-    /// most `K_e ω + R_a I_max` (so a step from rest does not draw an inrush current).
+    /// The test of `req` with controller `ctl` (from [`SpeedTestRequest::controller`]) at
+    /// `rate_hz`, output up to `v_max` volts and, when `current_limit = (K_e, R_a, I_max)`
+    /// is known, at most `K_e ω + R_a I_max` (so a step from rest does not draw an inrush
+    /// current).
     pub fn new(
         req: &SpeedTestRequest,
+        ctl: Box<dyn SpeedController>,
         rate_hz: f64,
-        b0: f64,
         v_max: f64,
         current_limit: Option<(f64, f64, f64)>,
         job: JobCtl,
     ) -> (Self, oneshot::Receiver<SpeedOutcome>) {
         let t = 1.0 / rate_hz;
-        let ctl: Box<dyn SpeedController> = match req.controller {
-            ControllerKind::Adrc => Box::new(Ladrc1::new(
-                req.adrc.omega_o,
-                req.adrc.omega_c,
-                req.adrc.b0.unwrap_or(b0),
-                t,
-                0.0,
-                v_max,
-            )),
-            ControllerKind::Pid => {
-                Box::new(Pid::new(req.pid.kp, req.pid.ki, req.pid.kd, t, 0.0, v_max))
-            }
-        };
         let (tx, rx) = oneshot::channel();
         (
             Self {
@@ -315,7 +327,12 @@ impl Program for SpeedTestProgram {
     }
 
     fn step(&mut self, at: Instant, s: &Sample) -> Option<f64> {
-        let start = *self.start.get_or_insert(at);
+        let omega = rpm_to_rad_s(s.speed_rpm);
+        let start = *self.start.get_or_insert_with(|| {
+            // The observer starts at the speed the rig is at, not at rest.
+            self.ctl.reset(omega);
+            at
+        });
         let t = at.duration_since(start).as_secs_f64();
         let total = self.step.pre_s + self.step.hold_s;
         if t >= total {
@@ -326,12 +343,13 @@ impl Program for SpeedTestProgram {
         } else {
             self.step.to_rpm
         };
-        let omega = rpm_to_rad_s(s.speed_rpm);
         let mut hi = self.v_max.min(s.voltage_v.max(0.0));
         if let Some((k_e, r_a, i_max)) = self.current_limit {
             hi = hi.min(k_e * omega.max(0.0) + r_a * i_max);
         }
-        self.ctl.set_limits(0.0, hi);
+        // `f64::max` drops NaN, so `0 ≤ hi` and the range is never refused; were it
+        // refused anyway, the last limits stay, which is safe.
+        let _ = self.ctl.set_limits(0.0, hi.max(0.0));
         let u = self.ctl.update(omega, rpm_to_rad_s(r_rpm));
         let duty = if s.voltage_v > 1.0 {
             (u / s.voltage_v).clamp(0.0, 1.0)

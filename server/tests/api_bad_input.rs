@@ -41,13 +41,20 @@ async fn wrong_types_and_unknown_fields_name_the_field() {
         (s, code.as_str()),
         (StatusCode::BAD_REQUEST, "invalid_body")
     );
-    assert!(msg.contains("plan.count"), "{msg}");
+    assert!(
+        msg.contains("plan") && msg.contains("`count` must be a number"),
+        "{msg}"
+    );
     let (s, _, msg) = rejected(&app, "/api/sweeps", json!({"plan": {"cuont": 9}})).await;
     assert_eq!(s, StatusCode::BAD_REQUEST);
     assert!(msg.contains("cuont"), "{msg}");
+    let (s, _, msg) = rejected(&app, "/api/sweeps", json!({"plan": {"kind": "spiral"}})).await;
+    assert_eq!(s, StatusCode::BAD_REQUEST);
+    assert!(msg.contains("plan") && msg.contains("spiral"), "{msg}");
+    // A ramp needs its own fields; the missing one is named.
     let (s, _, msg) = rejected(&app, "/api/sweeps", json!({"plan": {"kind": "ramp"}})).await;
     assert_eq!(s, StatusCode::BAD_REQUEST);
-    assert!(msg.contains("plan.kind"), "{msg}");
+    assert!(msg.contains("plan") && msg.contains("from"), "{msg}");
     let (s, _, msg) = rejected(&app, "/api/speed-tests", json!({"adrc": {"omega_o": true}})).await;
     assert_eq!(s, StatusCode::BAD_REQUEST);
     assert!(msg.contains("adrc.omega_o"), "{msg}");

@@ -86,7 +86,7 @@ async fn speed_test_tracks_the_step_at_the_requested_rate() {
 async fn the_speed_loop_runs_over_a_paced_115200_baud_vesc_uart() {
     use stand_driver::sim::{Pacing, VirtualRigConfig};
     use thrustlab::rig::stand_link::LinkedStand;
-    use thrustlab::rig::{Limits, RigHandle};
+    use thrustlab::rig::{RigHandle, limits};
     let _turn = ONE_AT_A_TIME.lock().await;
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = VirtualRigConfig::preset("15x8", 3).unwrap();
@@ -100,7 +100,7 @@ async fn the_speed_loop_runs_over_a_paced_115200_baud_vesc_uart() {
         ..thrustlab::RigInfo::from_truth(&truth, "15x8")
     };
     let st = thrustlab::AppState::new(
-        RigHandle::spawn(Box::new(stand), Limits::for_prop("15x8")),
+        RigHandle::spawn(Box::new(stand), limits::for_prop("15x8")),
         info,
         thrustlab::storage::Storage::open(dir.path()).unwrap(),
         thrustlab::security::SecurityConfig::loopback(8080),

@@ -115,3 +115,98 @@ fn bad_input_fails_with_file_line_and_column() {
         .expect("run thrustlab");
     assert!(!out.status.success());
 }
+
+/// Runs `thrustlab sweep` on the virtual 15×8 rig into `out` with `extra` plan flags.
+fn virtual_sweep(out: &std::path::Path, extra: &[&str]) {
+    let run = thrustlab()
+        .args(["sweep", "--prop", "15x8", "--arm", "--out"])
+        .arg(out)
+        .args(extra)
+        .output()
+        .expect("run thrustlab sweep");
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+}
+
+/// `identify --json` of a run directory: the first propeller's report.
+fn identify_json(run: &std::path::Path) -> serde_json::Value {
+    let out = thrustlab()
+        .arg("identify")
+        .arg(run)
+        .arg("--json")
+        .output()
+        .expect("run thrustlab identify");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    json["propellers"][0].clone()
+}
+
+#[test]
+fn a_virtual_sweep_yields_the_inertia_from_its_raw_samples() {
+    let truth = stand_driver::sim::RigConfig::preset("15x8", 1)
+        .map(|c| stand_driver::sim::TrueParams::new(&c))
+        .expect("preset");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let run = dir.path().join("run");
+    virtual_sweep(&run, &[]);
+    let p = identify_json(&run);
+    let d = &p["motor"]["dynamic"];
+    let names: Vec<&str> = d["parameters"]
+        .as_array()
+        .expect("parameters")
+        .iter()
+        .filter_map(|v| v.as_str())
+        .collect();
+    let at = |name: &str| {
+        let k = names.iter().position(|n| *n == name).expect("parameter");
+        let e = &d["estimates"][k];
+        let ci = [
+            e["ci95"][0].as_f64().expect("ci"),
+            e["ci95"][1].as_f64().expect("ci"),
+        ];
+        (e["value"].as_f64().expect("value"), ci)
+    };
+    // The fit holds R_a and K_e at their steady-state values (≈ 0.75 % and 0.2 % uncertain
+    // here) and J scales with R_a/K_e², the ESC applies a new duty part-way through a
+    // 1 ms sample (a half-sample lag on a 170 ms time constant) and the tachometer reads
+    // whole r/min: together a few per cent at most, so 3 % (about 4 standard errors).
+    let (j, ci) = at("j");
+    assert!(
+        (j - truth.j_kg_m2).abs() / truth.j_kg_m2 < 0.03,
+        "J = {j} kg·m², truth {}",
+        truth.j_kg_m2
+    );
+    assert!(ci[0] < j && j < ci[1]);
+    let tau = d["mechanical_time_constant_s"].as_f64().expect("tau");
+    let tau_true = truth.j_kg_m2 * truth.r_a_ohm / (truth.k_e_v_s_per_rad * truth.k_t_nm_per_a);
+    assert!(
+        (tau - tau_true).abs() / tau_true < 0.04,
+        "τ_m = {tau} s, truth {tau_true} s"
+    );
+    // The propeller load of the transients agrees with the truth too.
+    let (k_q, _) = at("k_q");
+    assert!(
+        (k_q - truth.k_q_nm_per_rad_s2).abs() / truth.k_q_nm_per_rad_s2 < 0.03,
+        "k_Q = {k_q}"
+    );
+}
+
+#[test]
+fn a_slew_limited_sweep_is_refused_for_the_inertia() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let run = dir.path().join("run");
+    virtual_sweep(&run, &["--count", "4", "--slew", "0.5"]);
+    let p = identify_json(&run);
+    assert!(p["motor"]["dynamic"].is_null(), "{}", p["motor"]["dynamic"]);
+    let notes = p["notes"].to_string();
+    assert!(notes.contains("slew"), "{notes}");
+    let refused = p["motor"]["not_identifiable"].to_string();
+    assert!(refused.contains("\"j\""), "{refused}");
+}

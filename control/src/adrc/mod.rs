@@ -183,6 +183,22 @@ macro_rules! ladrc_common {
             self.core.u_prev
         }
 
+        /// Moves the magnitude limits of `u` (e.g. when the supply sags). `u_min == u_max`
+        /// is allowed and holds `u` there; NaN or `u_min > u_max` is rejected and the
+        /// previous limits are kept.
+        pub fn set_limits(&mut self, u_min: f64, u_max: f64) -> Result<(), ControlError> {
+            if u_min.is_nan() || u_max.is_nan() || u_min > u_max {
+                return Err(ControlError::InvalidParameter {
+                    name: "u_max",
+                    value: u_max,
+                    why: "must be at least u_min",
+                });
+            }
+            self.core.params.u_min = u_min;
+            self.core.params.u_max = u_max;
+            Ok(())
+        }
+
         /// Restarts at output `y`: estimates `[y, 0, …]`, last `u` zero, shaped reference
         /// at `y` (so a reference step after a reset is shaped; a controller never reset
         /// starts its shaped reference at the first reference).

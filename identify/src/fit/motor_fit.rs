@@ -15,7 +15,8 @@
 //! `R_a, K_e (= K_t), J, B, T_f, k_Q` are fitted by Levenberg–Marquardt on the output error
 //! of [`DiscreteMotor`] simulations, started from a linear least-squares guess. `L_a` is
 //! fitted only when there are at least [`SAMPLES_PER_TAU_E`] samples per electrical time
-//! constant.
+//! constant. Speed-only steps (a sweep's raw samples, no motor current at the sample
+//! rate) give `J, B, T_f, k_Q` by [`fit_mechanical`], with `R_a, K_e` from the steady state.
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -123,8 +124,9 @@ impl MotorFit {
     /// The identified constants as [`MotorParams`], when R_a, K_e and J are all known.
     pub fn to_params(&self, pole_pairs: u32) -> Option<MotorParams> {
         let d = self.dynamic.as_ref()?;
-        let r_a = d.get("r_a")?.value;
-        let k_e = d.get("k_e")?.value;
+        // A speed-only step fit holds R_a and K_e fixed at the steady-state fit's values.
+        let r_a = d.get("r_a").or(self.r_a)?.value;
+        let k_e = d.get("k_e").or(self.k_e)?.value;
         Some(MotorParams {
             r_a,
             l_a: d
@@ -277,6 +279,34 @@ pub fn fit_motor(ds: &Dataset, opts: &MotorFitOptions) -> MotorFit {
                 p,
                 "no duty-step time series: J, B, T_f and L_a need the transient response (U_a, I, ω sampled at ≥ 1 kHz) to duty steps",
             ));
+        }
+    } else if ds.steps.iter().any(|s| s.current_a.is_empty()) {
+        // Speed-only transients (a sweep's raw samples): the electrical part comes from
+        // the steady state.
+        let fixed = out.r_a.zip(out.k_e);
+        let result = match fixed {
+            Some((r, k)) => fit_mechanical(&ds.steps, r, k).map_err(|e| e.to_string()),
+            None => Err("the duty steps carry speed only, so R_a and K_e must come from the steady-state fit (motor-side voltage and current per step), which the data do not support".to_owned()),
+        };
+        match result {
+            Ok(d) => {
+                out.notes.push(format!(
+                    "J, B, T_f, k_Q from {} speed-only duty steps (output error on ω; R_a, K_e fixed at the steady-state values, their uncertainty propagated; τ_m = J R_a/K_e² = {:.1} ms)",
+                    ds.steps.len(),
+                    d.mechanical_time_constant_s * 1e3
+                ));
+                out.dynamic = Some(d);
+                out.not_identifiable.push(refuse(
+                    "l_a",
+                    "the duty steps carry no motor current at the sample rate (the rig board logs the battery current, the ESC's motor current is a 50 Hz sample-and-hold); L_a needs the current transient sampled ≥ 5 times per L_a/R_a",
+                ));
+            }
+            Err(e) => {
+                for p in ["j", "b", "t_f", "l_a"] {
+                    out.not_identifiable
+                        .push(refuse(p, &format!("the speed-only step fit failed: {e}")));
+                }
+            }
         }
     } else {
         match fit_dynamics(&ds.steps) {
@@ -511,9 +541,16 @@ pub fn fit_dynamics(
     steps: &[TimeSeries],
 ) -> Result<(DynamicFit, Option<NotIdentifiable>), FitError> {
     let total: usize = steps.iter().map(|s| s.t_s.len()).sum();
-    if steps.iter().any(|s| s.t_s.len() < 10) || total < 50 {
+    // Every channel must be sampled with the time base (speed-only series go to
+    // `fit_mechanical`).
+    let complete = |s: &TimeSeries| {
+        let n = s.t_s.len();
+        s.voltage_v.len() == n && s.current_a.len() == n && s.speed_rad_s.len() == n
+    };
+    if steps.iter().any(|s| s.t_s.len() < 10 || !complete(s)) || total < 50 {
         return Err(FitError::TooFewPoints {
-            what: "duty-step time series".to_owned(),
+            what: "duty-step time series with voltage, current and speed at every sample"
+                .to_owned(),
             got: total,
             need: 50,
         });
@@ -651,4 +688,143 @@ pub fn fit_dynamics(
         },
         refusal,
     ))
+}
+
+/// Fits `J, B, T_f, k_Q` to speed-only duty steps (`current_a` empty, e.g. a sweep's raw
+/// samples, [`crate::import::run_raw`]) with the electrical part fixed at the steady-state
+/// `R_a`, `K_e` (`K_t = K_e`, paper eq. 19) and `L_a` negligible (the current settles within
+/// a sample). Output error on ω only, Levenberg–Marquardt from a linear guess on the
+/// quasi-static current `(U − K_e ω)/R_a`. The standard errors add, in quadrature, the
+/// effect of the uncertainty of `R_a` and `K_e` (by refitting at ±1 σ of each), since `J`
+/// scales with `R_a/K_e²` through the mechanical time constant.
+pub fn fit_mechanical(
+    steps: &[TimeSeries],
+    r_a: Estimate,
+    k_e: Estimate,
+) -> Result<DynamicFit, FitError> {
+    let total: usize = steps.iter().map(|s| s.t_s.len()).sum();
+    if steps.iter().any(|s| {
+        s.t_s.len() < 10 || s.voltage_v.len() != s.t_s.len() || s.speed_rad_s.len() != s.t_s.len()
+    }) || total < 50
+    {
+        return Err(FitError::TooFewPoints {
+            what: "speed-only duty-step time series".to_owned(),
+            got: total,
+            need: 50,
+        });
+    }
+    if !(r_a.value > 0.0 && k_e.value > 0.0) {
+        return Err(FitError::RankDeficient {
+            what: format!(
+                "speed-only duty-step fit: R_a = {} Ω and K_e = {} V·s/rad must be positive",
+                r_a.value, k_e.value
+            ),
+        });
+    }
+    let dt = steps[0].sample_period();
+    let spread = {
+        let v: Vec<f64> = steps
+            .iter()
+            .flat_map(|s| s.speed_rad_s.iter().copied())
+            .collect();
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64)
+            .sqrt()
+            .max(1e-9)
+    };
+    // One fit at given (R_a, K_e): returns the LM result and the physical vector.
+    type One = (Lm, Phys, Vec<TimeSeries>, Vec<f64>);
+    let fit_at = |r: f64, k: f64| -> Result<One, FitError> {
+        let quasi: Vec<TimeSeries> = steps
+            .iter()
+            .map(|s| TimeSeries {
+                current_a: s
+                    .voltage_v
+                    .iter()
+                    .zip(&s.speed_rad_s)
+                    .map(|(u, w)| (u - k * w) / r)
+                    .collect(),
+                ..s.clone()
+            })
+            .collect();
+        let g = initial_guess(&quasi)?;
+        let fixed: Phys = [r, k, g[2], g[3], g[4], g[5], 0.1 * dt * r];
+        let maps = [
+            Map::Log,
+            Map::Linear(if g[3] > 0.0 { g[3] } else { TYPICAL[3] }),
+            Map::Linear(if g[4] > 0.0 { g[4] } else { TYPICAL[4] }),
+            Map::Linear(if g[5] > 0.0 { g[5] } else { TYPICAL[5] }),
+        ];
+        let to_phys = |x: &[f64]| {
+            let mut p = fixed;
+            for (a, m) in maps.iter().enumerate() {
+                p[2 + a] = m.to_param(x[a]);
+            }
+            p
+        };
+        let f = |x: &[f64]| {
+            let p = to_phys(x);
+            let mut res = Vec::with_capacity(total);
+            for s in &quasi {
+                let (w, _) = simulate(&p, s);
+                res.extend(w.iter().zip(&s.speed_rad_s).map(|(a, b)| (a - b) / spread));
+            }
+            res
+        };
+        let x0: Vec<f64> = (0..4).map(|a| maps[a].param_to_x(fixed[2 + a])).collect();
+        let lm = levenberg_marquardt(&f, x0, 100);
+        let p = to_phys(&lm.x);
+        let d = (0..4).map(|a| maps[a].derivative(lm.x[a])).collect();
+        Ok((lm, p, quasi, d))
+    };
+    let (lm, p, quasi, d) = fit_at(r_a.value, k_e.value)?;
+    let dof = lm.n.saturating_sub(4).max(1);
+    let s2 = lm.rss / dof as f64;
+    let cov_x = (lm.jac.transpose() * &lm.jac)
+        .try_inverse()
+        .ok_or(FitError::RankDeficient {
+            what: "speed-only duty-step fit".to_owned(),
+        })?
+        * s2;
+    let mut cov: Vec<Vec<f64>> = (0..4)
+        .map(|a| (0..4).map(|b| d[a] * d[b] * cov_x[(a, b)]).collect())
+        .collect();
+    // Propagate the steady-state uncertainty of R_a and K_e (independent, one refit each).
+    for (r, k, se) in [
+        (r_a.value + r_a.std_err, k_e.value, r_a.std_err),
+        (r_a.value, k_e.value + k_e.std_err, k_e.std_err),
+    ] {
+        if se > 0.0 && se.is_finite() {
+            let (_, q, _, _) = fit_at(r, k)?;
+            for a in 0..4 {
+                for b in 0..4 {
+                    cov[a][b] += (q[2 + a] - p[2 + a]) * (q[2 + b] - p[2 + b]);
+                }
+            }
+        }
+    }
+    let estimates: Vec<Estimate> = (0..4)
+        .map(|a| Estimate::new(p[2 + a], cov[a][a].max(0.0).sqrt(), dof as f64))
+        .collect();
+    let (mut ew, mut n) = (0.0, 0usize);
+    for s in &quasi {
+        let (w, _) = simulate(&p, s);
+        ew += w
+            .iter()
+            .zip(&s.speed_rad_s)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>();
+        n += w.len();
+    }
+    Ok(DynamicFit {
+        parameters: ["j", "b", "t_f", "k_q"].map(str::to_owned).to_vec(),
+        estimates,
+        correlation: correlation(&cov),
+        mechanical_time_constant_s: p[2] * p[0] / (p[1] * p[1]),
+        sample_period_s: dt,
+        rmse_speed_rad_s: (ew / n as f64).sqrt(),
+        // No current channel: nothing to compare.
+        rmse_current_a: f64::NAN,
+        iterations: lm.iterations,
+    })
 }

@@ -17,6 +17,8 @@ const POINTS_PER_BUCKET: usize = 8;
 const MAX_BUCKETS: usize = 1024;
 /// Segments up to this size are sorted by insertion.
 const INSERTION_MAX_LEN: usize = 32;
+/// From this many points the top-level buckets are sorted on two threads.
+const PARALLEL_MIN_LEN: usize = 1 << 17;
 /// Levels of buckets before a segment is handed to the standard sort (speeds spread so
 /// unevenly that a level barely splits them).
 const MAX_DEPTH: usize = 4;
@@ -35,21 +37,53 @@ pub(crate) fn sort_by_speed(speeds: &[f64], values: &[f64]) -> (Vec<f64>, Vec<f6
         return out;
     }
     let mut out = (vec![0.0; n], vec![0.0; n]);
-    let bounds = distribute(speeds, values, &mut out.0, &mut out.1);
+    let bounds = distribute(speeds, values, range(speeds), &mut out.0, &mut out.1);
+    let (speeds_out, values_out) = (&mut out.0[..], &mut out.1[..]);
+    if n >= PARALLEL_MIN_LEN {
+        // The buckets are independent: the upper half goes to a second thread (the same
+        // result, whichever finishes first).
+        let k = bounds.partition_point(|&b| b < n / 2).min(bounds.len() - 1);
+        let split = bounds[k];
+        let upper: Vec<usize> = bounds[k..].iter().map(|b| b - split).collect();
+        let (s_lo, s_hi) = speeds_out.split_at_mut(split);
+        let (v_lo, v_hi) = values_out.split_at_mut(split);
+        let upper_half = std::sync::Mutex::new(Some((s_hi, v_hi)));
+        // Runs once, on whichever thread takes the upper half first.
+        let sort_upper = || {
+            let taken = upper_half.lock().ok().and_then(|mut half| half.take());
+            if let Some((s, v)) = taken {
+                sort_buckets(s, v, &upper);
+            }
+        };
+        std::thread::scope(|scope| {
+            let spawned = std::thread::Builder::new().spawn_scoped(scope, sort_upper);
+            sort_buckets(s_lo, v_lo, &bounds[..=k]);
+            if spawned.is_err() {
+                // No second thread to be had: this one sorts the upper half too.
+                sort_upper();
+            }
+        });
+    } else {
+        sort_buckets(speeds_out, values_out, &bounds);
+    }
+    out
+}
+
+/// Sorts every bucket `bounds[i]..bounds[i + 1]` of the segment in place.
+fn sort_buckets(speeds: &mut [f64], values: &mut [f64], bounds: &[usize]) {
     // Each top-level bucket is small: it is sorted through a scratch of its size.
     let largest = bounds.windows(2).map(|b| b[1] - b[0]).max().unwrap_or(0);
     let mut scratch = (vec![0.0; largest], vec![0.0; largest]);
     for b in bounds.windows(2) {
         let (s, e) = (b[0], b[1]);
         sort_segment(
-            &mut out.0[s..e],
-            &mut out.1[s..e],
+            &mut speeds[s..e],
+            &mut values[s..e],
             &mut scratch.0,
             &mut scratch.1,
             1,
         );
     }
-    out
 }
 
 /// The standard library's stable sort of the pairs, in place.
@@ -77,16 +111,27 @@ fn insertion_sort(speeds: &mut [f64], values: &mut [f64]) {
     }
 }
 
-/// Distributes finite speeds (and their values, in input order within a bucket) into
-/// buckets by value, from `src` into `dst`; returns the bucket boundaries. The bucket of a
-/// speed never decreases as the speed grows: every step is monotonic, rounding included.
-fn distribute(src_s: &[f64], src_v: &[f64], dst_s: &mut [f64], dst_v: &mut [f64]) -> Vec<usize> {
-    let n = src_s.len();
-    let (lo, hi) = src_s
+/// The smallest and the largest speed.
+fn range(speeds: &[f64]) -> (f64, f64) {
+    speeds
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
             (lo.min(x), hi.max(x))
-        });
+        })
+}
+
+/// Distributes finite speeds (and their values, in input order within a bucket) into
+/// buckets by value over their range `(lo, hi)`, from `src` into `dst`; returns the bucket
+/// boundaries. The bucket of a speed never decreases as the speed grows: every step is
+/// monotonic, rounding included.
+fn distribute(
+    src_s: &[f64],
+    src_v: &[f64],
+    (lo, hi): (f64, f64),
+    dst_s: &mut [f64],
+    dst_v: &mut [f64],
+) -> Vec<usize> {
+    let n = src_s.len();
     let buckets = (n / POINTS_PER_BUCKET).clamp(2, MAX_BUCKETS);
     // A range that overflows gives a zero scale, hence one bucket: slow, still correct.
     let scale = buckets as f64 / (hi - lo);
@@ -121,8 +166,7 @@ fn sort_segment(
         insertion_sort(speeds, values);
         return;
     }
-    let lo = speeds.iter().copied().fold(f64::INFINITY, f64::min);
-    let hi = speeds.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let (lo, hi) = range(speeds);
     // Equal speeds (or only zeros of both signs), or too deep: the standard sort (which is
     // linear on runs that are already in order).
     if lo == hi || depth >= MAX_DEPTH {
@@ -130,7 +174,7 @@ fn sort_segment(
         return;
     }
     let (tmp_s, tmp_v) = (&mut tmp_s[..n], &mut tmp_v[..n]);
-    let bounds = distribute(speeds, values, tmp_s, tmp_v);
+    let bounds = distribute(speeds, values, (lo, hi), tmp_s, tmp_v);
     speeds.copy_from_slice(tmp_s);
     values.copy_from_slice(tmp_v);
     for b in bounds.windows(2) {
@@ -204,6 +248,9 @@ mod tests {
             .map(|(i, r)| if i % 10 == 0 { 1000.0 * r } else { 300.0 })
             .collect();
         check(&clustered);
+        // Large enough for the second thread.
+        let large = pseudo_random(PARALLEL_MIN_LEN + 12_345, 3);
+        check(&large.iter().map(|r| 200.0 + 700.0 * r).collect::<Vec<_>>());
         // Spread over 300 binary orders of magnitude: most levels split off only the top.
         check(
             &(0..n)

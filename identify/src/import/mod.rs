@@ -6,6 +6,7 @@
 //! * [`per3`]: APC Propellers' PER3 `.dat` files (static J = 0 rows of each RPM block).
 //! * [`uiuc`]: UIUC propeller database static files (RPM, CT, CP).
 //! * [`dyno`]: speed × current dynamometer grids.
+//! * [`run_raw`]: the duty-step transients in a thrustlab run's `raw.csv` (for J).
 //!
 //! [`load`] detects the format from the content (and, for grids, the file names).
 //! Errors name the file, the line and the column, and what was expected there.
@@ -13,6 +14,7 @@
 pub mod csv_table;
 pub mod dyno;
 pub mod per3;
+pub mod run_raw;
 pub mod uiuc;
 
 use std::path::{Path, PathBuf};
@@ -188,6 +190,12 @@ pub fn load(path: &Path, opts: &ImportOptions) -> Result<Dataset, ImportError> {
         _ => csv_table::load(path, opts, format)?,
     };
     ds.meta.notes.extend(redirect_note);
+    if format == Format::ThrustlabRun
+        && let Some(dir) = path.parent()
+        && dir.join(RUN_RAW).is_file()
+    {
+        attach_transients(&mut ds, &dir.join(RUN_RAW), run_sidecar(path).as_deref());
+    }
     if let Some(max) = opts.max_rpm {
         let before = ds.points.len();
         ds = ds.with_max_speed(rpm_to_rad_s(max));
@@ -212,6 +220,31 @@ pub fn load(path: &Path, opts: &ImportOptions) -> Result<Dataset, ImportError> {
         });
     }
     Ok(ds)
+}
+
+/// Adds the duty-step transients of a run's raw samples to `ds.steps`; a raw file that
+/// cannot be read or whose steps cannot resolve the dynamics leaves a note saying why
+/// (the steady-state fit does not depend on it).
+fn attach_transients(ds: &mut Dataset, raw: &Path, run_json: Option<&Path>) {
+    match run_raw::read_transients(raw, run_json) {
+        Ok(run_raw::Transients::Steps { series, notes }) => {
+            ds.meta.notes.push(format!(
+                "{} duty-step transients from {} (speed only, U_a = duty × V_bus) for J, B, T_f",
+                series.len(),
+                raw.display()
+            ));
+            ds.meta.notes.extend(notes);
+            ds.steps.extend(series);
+        }
+        Ok(run_raw::Transients::Refused(why)) => ds.meta.notes.push(format!(
+            "{}: J, B, T_f not identifiable from the sweep: {why}",
+            raw.display()
+        )),
+        Err(e) => ds
+            .meta
+            .notes
+            .push(format!("duty-step transients not read: {e}")),
+    }
 }
 
 /// Parses a propeller name such as `15x8`, `15x8E`, `21x10W`, `apcsf_10x4.7` into

@@ -38,6 +38,7 @@ pub fn status_json(state: &AppState, session: &str) -> Value {
         "thrust_n": st.sample.thrust_n,
         "torque_nm": st.sample.torque_nm,
         "current_a": st.sample.current_a,
+        "input_current_a": st.sample.input_current_a,
         "voltage_v": st.sample.voltage_v,
         "temperature_c": st.sample.temperature_c,
         "job": st.job,

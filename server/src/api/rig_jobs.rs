@@ -16,7 +16,7 @@ use crate::rig::ProgramEnd;
 use crate::security::Session;
 use crate::speed_test::{SpeedTestProgram, SpeedTestRequest};
 use crate::storage::{RunMeta, rfc3339_now};
-use crate::sweep::{StepResult, SweepProgram, SweepRequest, steps_csv};
+use crate::sweep::{StepResult, SweepProgram, SweepRecord, SweepRequest, steps_csv};
 
 /// `GET /api/jobs`: the jobs of this process that have not ended.
 pub async fn active(State(state): State<AppState>) -> ApiJson<Value> {
@@ -108,7 +108,7 @@ pub async fn create_sweep(
     Extension(s): Extension<Session>,
     ApiJson(req): ApiJson<SweepRequest>,
 ) -> Result<impl IntoResponse, ApiError> {
-    req.plan.validate().map_err(ApiError::bad_request)?;
+    crate::sweep::validate(&req.plan.0).map_err(ApiError::bad_request)?;
     let prop = req.prop.clone().unwrap_or_else(|| state.info.prop.clone());
     if !identify::propeller::Propeller::PRESET_NAMES.contains(&prop.as_str())
         && (prop.is_empty() || prop.len() > 40)
@@ -129,15 +129,35 @@ pub async fn create_sweep(
     let st = state.clone();
     tokio::spawn(async move {
         let _turn = st.rig_queue.clone().lock_owned().await;
-        let (program, done) = SweepProgram::new(req.plan.clone(), ctl.clone());
+        let (program, done) = match SweepProgram::new(req.plan.0.clone(), ctl.clone()) {
+            Ok(p) => p,
+            Err(e) => {
+                ctl.finish(JobStatus::Failed, &format!("could not start: {e}"), None);
+                return;
+            }
+        };
+        let started = std::time::SystemTime::now();
         if !start_on_rig(&st, &ctl, &s.0, Box::new(program)).await {
             return;
         }
-        let (steps, end) = done.await.unwrap_or((
-            Vec::new(),
+        let (record, end) = done.await.unwrap_or((
+            SweepRecord::default(),
             ProgramEnd::Stopped("the rig service stopped".into()),
         ));
-        let (status, message) = end_status(&end);
+        let (status, mut message) = end_status(&end);
+        let steps = record.steps.clone();
+        if let Some(meta) = rig_run_meta(&st, &prop, &req.plan.0, &end, started) {
+            // stand-driver's run files, in a folder of their own beside the server's
+            // `run.json`: `thrustlab identify <data>/runs/<id>/rig` imports them.
+            let dir = st.storage.root().join("runs").join(ctl.id()).join("rig");
+            let written = tokio::task::spawn_blocking(move || record.write_run_files(&dir, &meta))
+                .await
+                .map_err(|e| e.to_string())
+                .and_then(|r| r.map_err(|e| e.to_string()));
+            if let Err(e) = written {
+                message.push_str(&format!("; the run files could not be written: {e}"));
+            }
+        }
         let result = sweep_result(ctl.id(), &prop, &req, &steps, &message);
         let meta = RunMeta {
             id: ctl.id().to_owned(),
@@ -155,6 +175,66 @@ pub async fn create_sweep(
         persist(&st, &ctl, meta, result, files, status, &message);
     });
     Ok(resp)
+}
+
+/// stand-driver's `run.json` of a sweep of `prop` (a preset: its dimensions and motor are
+/// known), or `None` for a propeller that is not a preset.
+fn rig_run_meta(
+    st: &AppState,
+    prop: &str,
+    plan: &stand_driver::sweep::SweepPlan,
+    end: &ProgramEnd,
+    started: std::time::SystemTime,
+) -> Option<stand_driver::runfile::RunMeta> {
+    use stand_driver::runfile::{AirMeta, EscMeta, MotorMeta, OutcomeMeta, PropellerMeta};
+    let p = identify::propeller::Propeller::preset(prop)?;
+    let motor = match prop {
+        "21x10" => "u8-kv100",
+        _ => "at4125-540kv",
+    };
+    let pole_pairs = identify::motor::MotorParams::preset(motor).map(|m| m.pole_pairs);
+    let outcome = match end {
+        ProgramEnd::Completed => OutcomeMeta::Completed,
+        ProgramEnd::Cancelled => OutcomeMeta::Aborted {
+            why: "cancelled".into(),
+        },
+        ProgramEnd::CutOff(c) if c.reason == "link_lost" => OutcomeMeta::LinkLost {
+            message: "link to the stand lost".into(),
+        },
+        other => OutcomeMeta::Aborted {
+            why: end_status(other).1,
+        },
+    };
+    Some(stand_driver::runfile::RunMeta {
+        format_version: 1,
+        software_version: st.version.to_owned(),
+        started: stand_driver::runfile::rfc3339_utc(started),
+        finished: Some(stand_driver::runfile::rfc3339_utc(
+            std::time::SystemTime::now(),
+        )),
+        rig: st.info.label.clone(),
+        esc: st.info.label.clone(),
+        propeller: PropellerMeta {
+            name: prop.to_owned(),
+            diameter_m: p.diameter_m,
+            pitch_m: p.pitch_m,
+        },
+        motor: MotorMeta {
+            name: motor.to_owned(),
+            pole_pairs,
+        },
+        esc_info: EscMeta {
+            kind: "vesc".into(),
+            ..EscMeta::default()
+        },
+        air: AirMeta::default(),
+        plan: plan.clone(),
+        limits: crate::rig::limits::for_prop(prop),
+        seed: None,
+        steps_completed: 0,
+        samples: 0,
+        outcome,
+    })
 }
 
 fn sweep_result(
@@ -229,6 +309,9 @@ pub async fn create_speed_test(
         .map_err(ApiError::bad_request)?;
     may_start(&state, &s.0)?;
     let rate = req.rate_hz.unwrap_or(state.info.loop_rate_hz);
+    let controller = req
+        .controller(rate, state.info.b0, state.info.supply_v)
+        .map_err(ApiError::bad_request)?;
     let ctl = state.jobs.create(JobKind::SpeedTest);
     let resp = accepted(&ctl);
     let st = state.clone();
@@ -237,8 +320,8 @@ pub async fn create_speed_test(
         let b0 = st.info.b0;
         let (program, done) = SpeedTestProgram::new(
             &req,
+            controller,
             rate,
-            b0,
             st.info.supply_v,
             st.info
                 .motor_ke_ra

@@ -9,7 +9,7 @@ use anyhow::{Context, bail};
 use identify::motor::MotorParams;
 use stand_driver::transport::Address;
 use thrustlab::rig::stand_link::LinkedStand;
-use thrustlab::rig::{Limits, RigHandle, Stand};
+use thrustlab::rig::{RigHandle, Stand, limits};
 use thrustlab::security::SecurityConfig;
 use thrustlab::storage::Storage;
 use thrustlab::{AppState, RigInfo};
@@ -105,7 +105,7 @@ async fn hardware(args: &Args) -> anyhow::Result<(LinkedStand, RigInfo)> {
         .with_context(|| {
             format!("opening the stand at --rig {rig}: check the cable and the port")
         })?;
-    let limits = Limits::for_prop(&args.prop);
+    let limits = limits::for_prop(&args.prop);
     let info = RigInfo {
         label: stand.label(),
         prop: args.prop.clone(),
@@ -116,7 +116,9 @@ async fn hardware(args: &Args) -> anyhow::Result<(LinkedStand, RigInfo)> {
         // A 115200-baud VESC UART carries about 250 SET_DUTY + GET_VALUES_SELECTIVE a second.
         loop_rate_hz: 250.0,
         motor_ke_ra: Some((motor.k_e, motor.r_a)),
-        loop_current_limit_a: 0.6 * limits.max_current_a,
+        // The motor current is never below the input current, so a loop that keeps the
+        // motor current under the input limit keeps the input current under it too.
+        loop_current_limit_a: limits.max_current_a,
     };
     Ok((stand, info))
 }
@@ -136,7 +138,7 @@ async fn serve(args: Args, data: PathBuf) -> anyhow::Result<()> {
     } else {
         let (stand, info) = hardware(&args).await?;
         let storage = Storage::open(&data).with_context(setup)?;
-        let rig = RigHandle::spawn(Box::new(stand), Limits::for_prop(&args.prop));
+        let rig = RigHandle::spawn(Box::new(stand), limits::for_prop(&args.prop));
         AppState::new(rig, info, storage, security.clone())
     };
     let rig = state.rig.clone();

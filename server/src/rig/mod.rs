@@ -1,11 +1,11 @@
 //! The rig service: one owner task holds the stand and serialises every access to it.
 //!
 //! The owner runs a fixed-rate cycle (50 Hz idle, or the rate the running [`Program`] asks
-//! for): each cycle commands a duty and reads one [`Sample`] from the [`Stand`], checks the
-//! [`Limits`], lets the running program (a sweep or a speed test) choose the next duty, and
-//! publishes [`Telemetry`] on a broadcast channel at 50 Hz. Everything else (arming,
-//! estop, taring, starting and cancelling programs) reaches it as a [`Command`] over an mpsc
-//! channel, answered on a oneshot.
+//! for): each cycle commands a duty and reads one [`Sample`] from the [`Stand`], checks
+//! stand-driver's [`Limits`] (through [`LimitCheck`]), lets the running program (a sweep
+//! or a speed test) choose the next duty, and publishes [`Telemetry`] on a broadcast
+//! channel at 50 Hz. Everything else (arming, estop, taring, starting and cancelling
+//! programs) reaches it as a [`Command`] over an mpsc channel, answered on a oneshot.
 //!
 //! Safety: every way out (disarm, estop, a limit, the link failing, a program finishing or
 //! panicking, the controlling tab closing, shutdown, the owner's channel closing) commands
@@ -23,7 +23,7 @@ use serde::Serialize;
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 use tokio::time::MissedTickBehavior;
 
-pub use limits::{Cutoff, Limits};
+pub use limits::{Cutoff, LimitCheck, Limits};
 
 /// Idle cycle (and telemetry) period: 50 Hz.
 pub const TELEMETRY_PERIOD: Duration = Duration::from_millis(20);
@@ -41,8 +41,12 @@ pub struct Sample {
     pub torque_nm: f64,
     /// Shaft speed, r/min.
     pub speed_rpm: f64,
+    /// Shaft speed from the rig board's optical tachometer, r/min (0 without one).
+    pub optical_speed_rpm: f64,
     /// Motor current, A.
     pub current_a: f64,
+    /// Battery (input) current, A; negative while the motor brakes into the supply.
+    pub input_current_a: f64,
     /// Supply voltage at the ESC, V.
     pub voltage_v: f64,
     /// Motor (or ESC) temperature, °C.
@@ -107,6 +111,8 @@ pub struct Telemetry {
     pub speed_rpm: f64,
     /// Motor current, A.
     pub current_a: f64,
+    /// Battery (input) current, A.
+    pub input_current_a: f64,
     /// Supply voltage, V.
     pub voltage_v: f64,
     /// Temperature, °C.
@@ -214,7 +220,7 @@ impl RigHandle {
         });
         let owner = Owner {
             stand,
-            limits,
+            safety: LimitCheck::new(limits),
             armed: false,
             cutoff: None,
             controller: None,
@@ -358,7 +364,7 @@ struct Running {
 
 struct Owner {
     stand: Box<dyn Stand>,
-    limits: Limits,
+    safety: LimitCheck,
     armed: bool,
     cutoff: Option<Cutoff>,
     controller: Option<String>,
@@ -597,7 +603,9 @@ impl Owner {
                 self.sample = s;
                 self.link_ok = true;
                 self.link_failures = 0;
-                if let Some(c) = self.limits.check(&s, duty) {
+                let now_s = now.duration_since(self.started).as_secs_f64();
+                let armed = self.armed && self.cutoff.is_none();
+                if let Some(c) = self.safety.check(now_s, &s, armed) {
                     self.latch(c).await;
                 } else if let Some(p) = self.program.as_mut() {
                     let step =
@@ -647,6 +655,7 @@ impl Owner {
             torque_nm: s.torque_nm,
             speed_rpm: s.speed_rpm,
             current_a: s.current_a,
+            input_current_a: s.input_current_a,
             voltage_v: s.voltage_v,
             temperature_c: s.temperature_c,
             duty: if self.armed { self.duty } else { 0.0 },
@@ -775,7 +784,7 @@ mod tests {
     ) -> (Fake, RigHandle, Arc<Mutex<Option<ProgramEnd>>>) {
         let fake = Fake::default();
         *fake.sample.lock().expect("lock") = healthy();
-        let rig = RigHandle::spawn(Box::new(fake.clone()), Limits::for_prop("15x8"));
+        let rig = RigHandle::spawn(Box::new(fake.clone()), limits::for_prop("15x8"));
         while !rig.status().link_ok {
             tokio::time::sleep(Duration::from_millis(5)).await;
         }
@@ -844,12 +853,12 @@ mod tests {
     #[tokio::test]
     async fn a_limit_trips_with_its_value_and_a_session_leaving_disarms() {
         let (fake, rig, _) = armed_with_program(None).await;
-        fake.sample.lock().expect("lock").current_a = 150.0;
+        fake.sample.lock().expect("lock").input_current_a = 150.0;
         eventually("cut off", || rig.status().cutoff.is_some()).await;
         let c = rig.status().cutoff.expect("cutoff");
         assert_eq!(
             (c.reason.as_str(), c.value, c.limit),
-            ("current_a_limit", 150.0, 120.0)
+            ("input_current_a_limit", 150.0, 70.0)
         );
         assert_eq!(fake.last_duty(), 0.0);
         *fake.sample.lock().expect("lock") = healthy();
