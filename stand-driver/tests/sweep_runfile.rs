@@ -1,37 +1,19 @@
 //! Run files: stable headers with units, flushed as the run goes, metadata rewritten.
 
 use stand_driver::runfile::{
-    AirMeta, EscMeta, FLUSH_EVERY, MotorMeta, OutcomeMeta, PropellerMeta, RAW_FILE, RUN_FILE,
-    RawRow, RunMeta, RunWriter, SUMMARY_FILE, StepSummary,
+    AirMeta, FLUSH_EVERY, OutcomeMeta, RAW_FILE, RUN_FILE, RawRow, RunMeta, RunWriter,
+    SUMMARY_FILE, StepSummary,
 };
-use stand_driver::safety::Limits;
 use stand_driver::sweep::plan::{CommandUnit, Direction, SweepPlan};
 
+mod sweep_support;
+
+/// The sweep tests' metadata, with the air and seed this test checks.
 fn meta() -> RunMeta {
     RunMeta {
-        format_version: 1,
-        software_version: "test".into(),
-        started: "2026-12-14T20:00:00.000Z".into(),
-        finished: None,
-        rig: "virtual".into(),
-        esc: "virtual".into(),
-        propeller: PropellerMeta {
-            name: "15x8".into(),
-            diameter_m: 0.381,
-            pitch_m: 0.2032,
-        },
-        motor: MotorMeta {
-            name: "at4125-540kv".into(),
-            pole_pairs: Some(7),
-        },
-        esc_info: EscMeta::default(),
         air: AirMeta::new(20.0, 100_000.0),
-        plan: SweepPlan::default(),
-        limits: Limits::default(),
         seed: Some(3),
-        steps_completed: 0,
-        samples: 0,
-        outcome: OutcomeMeta::Running,
+        ..sweep_support::meta(&SweepPlan::default())
     }
 }
 
