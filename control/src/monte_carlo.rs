@@ -4,8 +4,13 @@
 //!
 //! Run `i` draws from its own stream: ChaCha20 seeded with the master seed, stream `i`,
 //! so a run's numbers depend only on (master seed, run index), not on the thread count.
+//!
+//! A study can be stopped: [`run_monte_carlo_until`]'s callback returns
+//! [`ControlFlow::Break`], no further run starts and the study ends with
+//! [`MonteCarloError::Cancelled`] once the runs in flight (at most one per thread) are done.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::ops::ControlFlow;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha20Rng;
@@ -150,6 +155,22 @@ pub struct MonteCarloResult {
     pub controllers: Vec<ControllerSummary>,
 }
 
+/// Why a Monte Carlo study ended without a result.
+#[derive(Debug, thiserror::Error)]
+pub enum MonteCarloError {
+    /// A run could not be set up or simulated.
+    #[error(transparent)]
+    Control(#[from] ControlError),
+    /// The progress callback asked to stop.
+    #[error("Monte Carlo cancelled after {done} of {total} simulations")]
+    Cancelled {
+        /// Simulations (runs × controllers) that had finished.
+        done: usize,
+        /// Simulations the study would have run.
+        total: usize,
+    },
+}
+
 /// Applies `factor` to the parameter `name` of `v`.
 pub fn scale_parameter(v: &mut VehicleParams, name: &str, factor: f64) -> Result<(), ControlError> {
     match name {
@@ -265,18 +286,53 @@ pub fn run_monte_carlo(
     design: Option<&VehicleParams>,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<MonteCarloResult, ControlError> {
+    let go_on = |done, total| {
+        progress(done, total);
+        ControlFlow::Continue(())
+    };
+    match run_monte_carlo_until(scenario, spec, controllers, design, &go_on) {
+        Ok(r) => Ok(r),
+        Err(MonteCarloError::Control(e)) => Err(e),
+        Err(MonteCarloError::Cancelled { .. }) => {
+            unreachable!("the callback never breaks")
+        }
+    }
+}
+
+/// [`run_monte_carlo`] that can be stopped: `progress(done, total)` is called after each
+/// finished simulation (from the worker threads) and returns [`ControlFlow::Break`] to
+/// cancel. No run starts after that, the runs in flight stop before their next controller,
+/// no further `progress` call is made, and the study returns
+/// [`MonteCarloError::Cancelled`].
+pub fn run_monte_carlo_until(
+    scenario: &Scenario,
+    spec: &MonteCarloSpec,
+    controllers: &[ControllerKind],
+    design: Option<&VehicleParams>,
+    progress: &(dyn Fn(usize, usize) -> ControlFlow<()> + Sync),
+) -> Result<MonteCarloResult, MonteCarloError> {
     let nominal = scenario.vehicle()?;
     let design = design.cloned().unwrap_or_else(|| nominal.clone());
     let total = spec.runs * controllers.len();
     let done = AtomicUsize::new(0);
+    let stop = AtomicBool::new(false);
+    let cancelled = || MonteCarloError::Cancelled {
+        done: done.load(Ordering::SeqCst),
+        total,
+    };
     let grid_every = spec.envelope_dt_s.max(scenario.timing.inner_dt_s);
     let mut rec = scenario.clone();
     rec.timing.record_every_s = grid_every;
     // Per run: factors, then per controller its metrics and altitude on the grid.
     type RunOut = (Vec<f64>, Vec<(Metrics, Vec<f64>)>);
-    let per_run: Result<Vec<RunOut>, ControlError> = (0..spec.runs)
+    let per_run: Result<Vec<RunOut>, MonteCarloError> = (0..spec.runs)
         .into_par_iter()
         .map(|i| {
+            // An error ends rayon's collect early too, but only after every run already
+            // handed to a thread has started; checking here keeps the others from starting.
+            if stop.load(Ordering::SeqCst) {
+                return Err(cancelled());
+            }
             let (vehicle, factors, wind_seed) = run_inputs(spec, &nominal, i)?;
             let mut s = rec.clone();
             if let Some(d) = s.wind.dryden.as_mut() {
@@ -284,11 +340,19 @@ pub fn run_monte_carlo(
             }
             let mut outs = Vec::with_capacity(controllers.len());
             for &kind in controllers {
+                if stop.load(Ordering::SeqCst) {
+                    return Err(cancelled());
+                }
                 let setup = RunSetup::new(&s, kind, vehicle.clone(), Some(&design))?;
                 let r = simulate(&s, &setup, true)?;
                 let z = r.series.iter().map(|p| p.altitude_m).collect();
                 outs.push((r.metrics, z));
-                progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
+                let n = done.fetch_add(1, Ordering::SeqCst) + 1;
+                // Once stopped, the runs still finishing report nothing.
+                if stop.load(Ordering::SeqCst) || progress(n, total).is_break() {
+                    stop.store(true, Ordering::SeqCst);
+                    return Err(cancelled());
+                }
             }
             Ok((factors, outs))
         })

@@ -20,7 +20,7 @@ pub mod speed_test;
 pub mod storage;
 pub mod sweep;
 
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, RwLock};
 
 use serde_json::Value;
 
@@ -36,7 +36,8 @@ pub struct RigInfo {
     pub label: String,
     /// Propeller mounted.
     pub prop: String,
-    /// Whether it is the built-in virtual rig (then `prop` cannot be changed per sweep).
+    /// Whether it is the built-in virtual rig (then mounting another preset swaps its
+    /// bench: [`AppState::mount_virtual`]).
     pub is_virtual: bool,
     /// Default ADRC input gain `K_t / (J R_a)`, (rad/s²)/V.
     pub b0: f64,
@@ -78,8 +79,10 @@ impl RigInfo {
 pub struct AppState {
     /// The rig service.
     pub rig: rig::RigHandle,
-    /// The rig's description.
-    pub info: Arc<RigInfo>,
+    /// The rig's description (replaced when another preset is mounted on the virtual rig).
+    info: Arc<RwLock<Arc<RigInfo>>>,
+    /// Serialises mounting, so that the description always matches the stand.
+    mount_lock: Arc<tokio::sync::Mutex<()>>,
     /// Jobs of this process.
     pub jobs: jobs::Jobs,
     /// The data directory.
@@ -101,9 +104,28 @@ pub struct AppState {
 impl std::fmt::Debug for AppState {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("AppState")
-            .field("info", &self.info)
+            .field("info", &self.info())
             .finish_non_exhaustive()
     }
+}
+
+/// Why a propeller could not be mounted on the virtual rig.
+#[derive(Debug, thiserror::Error)]
+pub enum MountError {
+    /// The rig is hardware.
+    #[error(
+        "prop: the rig is hardware: mount the propeller by hand and name it in the sweep's `prop`"
+    )]
+    Hardware,
+    /// Not a preset.
+    #[error("prop: unknown propeller `{0}` (the virtual rig has the presets 15x8, 21x10)")]
+    UnknownProp(String),
+    /// The new virtual bench could not start.
+    #[error("the virtual rig could not start: {0}")]
+    Rig(rig::RigError),
+    /// The rig service refused (another session controls it, a job runs, the motor turns).
+    #[error("{0}")]
+    Refused(rig::Refusal),
 }
 
 /// Failure to set the server up.
@@ -130,7 +152,8 @@ impl AppState {
     ) -> Self {
         Self {
             rig,
-            info: Arc::new(info),
+            info: Arc::new(RwLock::new(Arc::new(info))),
+            mount_lock: Arc::new(tokio::sync::Mutex::new(())),
             jobs: jobs::Jobs::new(),
             storage,
             security: Arc::new(security),
@@ -159,6 +182,48 @@ impl AppState {
         let info = RigInfo::from_truth(&truth, prop);
         let rig = rig::RigHandle::spawn(Box::new(stand), rig::limits::for_prop(prop));
         Ok(Self::new(rig, info, storage, security))
+    }
+
+    /// The rig's description.
+    pub fn info(&self) -> Arc<RigInfo> {
+        self.info
+            .read()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone()
+    }
+
+    /// Mounts propeller preset `prop` (with its motor and ESC) on the built-in virtual rig
+    /// for `session`: a new virtual bench replaces the old one, with the preset's limits.
+    /// Refused on hardware (a real propeller is mounted by hand), while a job runs or the
+    /// motor is driven, and for a session that does not control the rig. Mounting the
+    /// preset already mounted does nothing.
+    pub async fn mount_virtual(&self, session: &str, prop: &str) -> Result<(), MountError> {
+        let _one = self.mount_lock.lock().await;
+        let info = self.info();
+        if !info.is_virtual {
+            return Err(MountError::Hardware);
+        }
+        if !identify::propeller::Propeller::PRESET_NAMES.contains(&prop) {
+            return Err(MountError::UnknownProp(prop.to_owned()));
+        }
+        if info.prop == prop {
+            return Ok(());
+        }
+        let (stand, truth) = rig::stand_link::LinkedStand::virtual_rig(prop, rand::random())
+            .map_err(MountError::Rig)?;
+        self.rig
+            .mount(session, Box::new(stand), rig::limits::for_prop(prop))
+            .await
+            .map_err(MountError::Refused)?;
+        let mounted = RigInfo {
+            loop_rate_hz: info.loop_rate_hz,
+            ..RigInfo::from_truth(&truth, prop)
+        };
+        *self
+            .info
+            .write()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = Arc::new(mounted);
+        Ok(())
     }
 
     /// The current parameters (last identify result), if any.

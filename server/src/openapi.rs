@@ -46,7 +46,7 @@ pub fn document() -> Value {
     let speed = json!({"type": "object", "additionalProperties": false, "properties": {
         "controller": {"enum": ["adrc", "pid"]},
         "adrc": {"type": "object", "properties": {"omega_o": num("rad/s (150)"),
-            "omega_c": num("rad/s (30)"), "b0": num("(rad/s²)/V (rig's K_t/(J R_a))"),
+            "omega_c": num("rad/s (30)"), "b0": num("(rad/s²)/V (K_t/(J R_a): identified motor constants, else the rig's; see /api/speed-tests/defaults)"),
             "order": {"const": 1}}},
         "pid": {"type": "object", "properties": {"kp": num("V/(rad/s)"), "ki": num("V/rad"),
             "kd": num("V/(rad/s²)")}},
@@ -97,6 +97,11 @@ pub fn document() -> Value {
         Some(json!({"type": "object", "required": ["duty"], "properties": {"duty": num("0..1")}})), "200")}),
     );
     add(
+        "/api/rig/mount",
+        json!({"post": op("Mount a propeller preset (with its motor) on the virtual rig; motor at rest, no job",
+        Some(json!({"type": "object", "required": ["prop"], "properties": {"prop": {"type": "string", "enum": ["15x8", "21x10"]}}})), "200")}),
+    );
+    add(
         "/api/stream",
         json!({"get": {"summary": "Server-Sent Events: `telemetry` (50 Hz, seq) and `job`",
         "responses": {"200": {"description": "event stream", "content": {"text/event-stream": {}}}}}}),
@@ -120,9 +125,13 @@ pub fn document() -> Value {
         json!({"post": op("Start a closed-loop speed step (rig armed by you)", Some(speed), "202")}),
     );
     add(
+        "/api/speed-tests/defaults",
+        json!({"get": op("Defaults of a speed test: b0 ((rad/s²)/V), b0_source (identified | rig preset), b0_params_id, b0_note, rate_hz, supply_v, max_rpm", None, "200")}),
+    );
+    add(
         "/api/speed-tests/{id}",
         json!({"parameters": id_param(),
-        "get": op("Speed-test status and result (series, metrics, rate_hz, jitter_ms)", None, "200"),
+        "get": op("Speed-test status and result (series, metrics, rate_hz, jitter_ms, b0_source: request | identified | rig preset, b0_params_id)", None, "200"),
         "delete": op("Cancel (motor to zero)", None, "200")}),
     );
     let sim = json!({"type": "object", "additionalProperties": false, "properties": {
@@ -142,7 +151,7 @@ pub fn document() -> Value {
         "/api/simulations/{id}",
         json!({"parameters": id_param(),
         "get": op("Simulation status and result (metrics, series ≤ 2000 points, Monte Carlo envelope)", None, "200"),
-        "delete": op("Cancel (the result is discarded)", None, "200")}),
+        "delete": op("Cancel: the Monte Carlo stops after the simulations in flight (one per core), the job ends `cancelled`, the result is discarded", None, "200")}),
     );
     add(
         "/api/runs",
@@ -151,14 +160,17 @@ pub fn document() -> Value {
     add(
         "/api/runs/{id}",
         json!({"parameters": id_param(),
-        "get": op("Run metadata and result", None, "200"), "delete": op("Delete the run", None, "200")}),
+        "get": op("Run metadata, result and downloads [{name, url}]", None, "200"),
+        "delete": op("Delete the run and its folder (rig files included)", None, "200")}),
     );
     add(
         "/api/runs/{id}/files/{name}",
         json!({"parameters": [
         {"name": "id", "in": "path", "required": true, "schema": {"type": "string"}},
-        {"name": "name", "in": "path", "required": true, "schema": {"type": "string"}}],
-        "get": {"summary": "Download a run file (CSV or JSON)", "responses": {"200": {"description": "file"}}}}),
+        {"name": "name", "in": "path", "required": true, "schema": {"type": "string"},
+         "description": "a file the run lists: steps.csv, series.csv, run.json, or a sweep's rig/raw.csv, rig/summary.csv, rig/run.json (the / may be sent as %2F)"}],
+        "get": {"summary": "Download a run file (CSV or JSON)", "responses": {"200": {"description": "file"},
+        "404": {"$ref": "#/components/responses/Error"}}}}),
     );
     add(
         "/api/identify",

@@ -31,7 +31,112 @@ pub enum ControllerKind {
     Pid,
 }
 
-/// ADRC gains; `b0` defaults to the rig's `K_t / (J R_a)`.
+/// Where the default ADRC input gain came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum B0Source {
+    /// The request's own `adrc.b0`.
+    #[serde(rename = "request")]
+    Request,
+    /// The motor constants of the current identified parameters.
+    #[serde(rename = "identified")]
+    Identified,
+    /// The rig's description ([`crate::RigInfo::b0`]: the virtual rig's truth or the
+    /// hardware's motor preset).
+    #[serde(rename = "rig preset")]
+    RigPreset,
+}
+
+/// The default ADRC input gain `b0 = K_t / (J R_a)` and where it came from.
+///
+/// With `u` the armature voltage, `J ω̇ = K_t (u − K_e ω)/R_a − load`, so the input gain of
+/// the first-order speed plant is `K_t/(J R_a)` in (rad/s²)/V (the loop divides `u` by the
+/// measured supply to get the duty, so the supply is not part of `b0`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DefaultB0 {
+    /// Input gain, (rad/s²)/V.
+    pub b0: f64,
+    /// Where it came from ([`B0Source::Identified`] or [`B0Source::RigPreset`]).
+    pub source: B0Source,
+    /// Id of the identified parameter set it came from.
+    pub params_id: Option<String>,
+    /// Why the identified parameters were not used, when there are some or none at all.
+    pub note: Option<String>,
+}
+
+/// An identified motor constant: a number, or an estimate `{"value": ...}`, finite and > 0.
+fn motor_constant(motor: &Value, keys: &[&str]) -> Option<f64> {
+    keys.iter()
+        .find_map(|k| {
+            let v = motor.get(*k)?;
+            v.as_f64().or_else(|| v.get("value")?.as_f64())
+        })
+        .filter(|x| x.is_finite() && *x > 0.0)
+}
+
+/// The default `b0` for the rig with propeller `prop`: from the motor of the identified
+/// parameters `params` (`propellers.<prop>.motor`, else a top-level `motor`, with SI
+/// `k_t_nm_per_a`/`k_t`, `r_a_ohm`/`r_a`, `j_kg_m2`/`j` as identify's parameter file
+/// names them) when they have K_t, R_a and J, else `rig_b0`, with a note saying why.
+pub fn default_b0(params: Option<&Value>, prop: &str, rig_b0: f64) -> DefaultB0 {
+    let preset = |note: String| DefaultB0 {
+        b0: rig_b0,
+        source: B0Source::RigPreset,
+        params_id: None,
+        note: Some(note),
+    };
+    let Some(p) = params else {
+        return preset("no identified parameters yet (POST /api/identify)".into());
+    };
+    let id = p["id"].as_str().unwrap_or("identified").to_owned();
+    let motor = [&p["propellers"][prop]["motor"], &p["motor"]]
+        .into_iter()
+        .find(|m| m.is_object());
+    let Some(motor) = motor else {
+        return preset(format!(
+            "identified parameters {id} have no motor constants (a sweep's steady states \
+             give no dynamics: no inertia J)"
+        ));
+    };
+    let k_t = motor_constant(motor, &["k_t_nm_per_a", "k_t"]);
+    let r_a = motor_constant(motor, &["r_a_ohm", "r_a"]);
+    let j = motor_constant(motor, &["j_kg_m2", "j"]);
+    match (k_t, r_a, j) {
+        (Some(k_t), Some(r_a), Some(j)) => DefaultB0 {
+            b0: k_t / (j * r_a),
+            source: B0Source::Identified,
+            params_id: Some(id),
+            note: None,
+        },
+        // The parameter file may say why J was refused (`not_identifiable`, as
+        // `POST /api/identify` writes it).
+        (_, _, None) => preset(
+            match motor["not_identifiable"].as_array().and_then(|a| {
+                a.iter()
+                    .find(|n| n["parameter"] == "j")
+                    .and_then(|n| n["reason"].as_str())
+            }) {
+                Some(why) => format!("identified parameters {id} have no motor inertia J: {why}"),
+                None => format!(
+                    "identified parameters {id} have no motor inertia J (a sweep's steady \
+                     states give no dynamics)"
+                ),
+            },
+        ),
+        _ => {
+            let missing: Vec<&str> = [("K_t", k_t), ("R_a", r_a)]
+                .into_iter()
+                .filter(|(_, v)| v.is_none())
+                .map(|(n, _)| n)
+                .collect();
+            preset(format!(
+                "identified parameters {id} lack the motor's {}",
+                missing.join(" and ")
+            ))
+        }
+    }
+}
+
+/// ADRC gains; `b0` defaults to `K_t / (J R_a)` (see [`default_b0`]).
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AdrcGains {
@@ -378,8 +483,9 @@ fn decimate(v: &[f64], every: usize) -> Vec<f64> {
     v.iter().step_by(every.max(1)).copied().collect()
 }
 
-/// The result JSON of a finished test (series decimated to ≤ 3000 points).
-pub fn result_json(req: &SpeedTestRequest, rec: &Record, target_hz: f64, b0: f64) -> Value {
+/// The result JSON of a finished test (series decimated to ≤ 3000 points); `b0` is the
+/// default the test was started with.
+pub fn result_json(req: &SpeedTestRequest, rec: &Record, target_hz: f64, b0: &DefaultB0) -> Value {
     let m = metrics(
         &rec.t_s,
         &rec.speed_rpm,
@@ -391,7 +497,7 @@ pub fn result_json(req: &SpeedTestRequest, rec: &Record, target_hz: f64, b0: f64
     let every = rec.t_s.len().div_ceil(MAX_POINTS);
     let gains = match req.controller {
         ControllerKind::Adrc => json!({"controller": "adrc", "omega_o": req.adrc.omega_o,
-            "omega_c": req.adrc.omega_c, "b0": req.adrc.b0.unwrap_or(b0), "order": 1}),
+            "omega_c": req.adrc.omega_c, "b0": req.adrc.b0.unwrap_or(b0.b0), "order": 1}),
         ControllerKind::Pid => json!({"controller": "pid", "kp": req.pid.kp, "ki": req.pid.ki,
             "kd": req.pid.kd}),
     };
@@ -412,7 +518,12 @@ pub fn result_json(req: &SpeedTestRequest, rec: &Record, target_hz: f64, b0: f64
         "step": req.step,
         "final_speed_rpm": rec.speed_rpm.last().copied(),
         "peak_speed_rpm": rec.speed_rpm.iter().copied().fold(0.0, f64::max),
-        "b0_default": b0,
+        "b0_default": b0.b0,
+        "b0_default_source": b0.source,
+        // What the ADRC ran with: the request's b0 or the default.
+        "b0_source": if req.adrc.b0.is_some() { B0Source::Request } else { b0.source },
+        "b0_params_id": b0.params_id,
+        "b0_note": b0.note,
     })
 }
 
@@ -481,6 +592,33 @@ mod tests {
         let t2 = [0.0, 0.002, 0.005, 0.006, 0.008];
         let (_, j2) = rate_and_jitter(&t2);
         assert!(j2 > 0.5, "{j2}");
+    }
+
+    #[test]
+    fn default_b0_takes_the_identified_motor_or_says_why_not() {
+        let rig = 1000.0;
+        let none = default_b0(None, "15x8", rig);
+        assert_eq!((none.b0, none.source), (rig, B0Source::RigPreset));
+        // A top-level motor in identify's estimate form, R_a missing from it.
+        let p = json!({"id": "p1", "motor": {"k_t": {"value": 0.02}, "j": 1e-4}});
+        let d = default_b0(Some(&p), "15x8", rig);
+        assert_eq!(d.source, B0Source::RigPreset);
+        assert!(
+            d.note.as_deref().is_some_and(|n| n.contains("R_a")),
+            "{d:?}"
+        );
+        let p = json!({"id": "p2", "motor": {"k_t_nm_per_a": 0.02, "r_a_ohm": 0.1,
+            "j_kg_m2": {"value": 1e-4}}});
+        let d = default_b0(Some(&p), "15x8", rig);
+        assert_eq!(d.source, B0Source::Identified);
+        assert_eq!(d.params_id.as_deref(), Some("p2"));
+        assert!((d.b0 - 0.02 / (1e-4 * 0.1)).abs() < 1e-9, "{d:?}");
+        // Non-physical constants are not used.
+        let p = json!({"id": "p3", "motor": {"k_t": 0.02, "r_a": 0.1, "j": -1e-4}});
+        assert_eq!(
+            default_b0(Some(&p), "15x8", rig).source,
+            B0Source::RigPreset
+        );
     }
 
     #[test]

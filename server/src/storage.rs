@@ -71,6 +71,14 @@ pub fn valid_id(id: &str) -> bool {
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
 }
 
+/// Whether `name` is safe as the name of a run file: one or two [`valid_id`] parts joined
+/// by `/` (a sweep's rig files are in a folder: `rig/raw.csv`). Refuses `..`, absolute
+/// paths, backslashes and empty parts.
+pub fn valid_file_name(name: &str) -> bool {
+    let parts: Vec<&str> = name.split('/').collect();
+    parts.len() <= 2 && parts.iter().all(|p| valid_id(p))
+}
+
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StorageError + '_ {
     move |source| StorageError::Io {
         path: path.to_owned(),
@@ -85,14 +93,48 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StorageError> {
 }
 
 impl Storage {
-    /// Opens (creating) the data directory `root`.
+    /// Opens (creating) the data directory `root`, and stores the sweeps an earlier process
+    /// left unfinished (see [`Storage::recover_interrupted`]).
     pub fn open(root: impl Into<PathBuf>) -> Result<Self, StorageError> {
         let root = root.into();
         for sub in ["runs", "params"] {
             let p = root.join(sub);
             std::fs::create_dir_all(&p).map_err(io(&p))?;
         }
-        Ok(Self { root })
+        let s = Self { root };
+        s.recover_interrupted()?;
+        Ok(s)
+    }
+
+    /// A sweep writes its rig files as it goes and its `run.json` only at the end: a run
+    /// folder with `rig/run.json` and no `run.json` is a sweep whose process stopped while it
+    /// ran. Stores it (status `failed`, its summarised steps, its files) so that it is listed,
+    /// downloadable and deletable; returns the ids. Call it only when no sweep is running.
+    /// A folder that cannot be read is skipped (and reported on stderr).
+    pub fn recover_interrupted(&self) -> Result<Vec<String>, StorageError> {
+        let dir = self.root.join("runs");
+        let mut out = Vec::new();
+        for entry in std::fs::read_dir(&dir).map_err(io(&dir))? {
+            let entry = entry.map_err(io(&dir))?;
+            let id = entry.file_name().to_string_lossy().into_owned();
+            let Some(run) = self.run_dir(&id) else {
+                continue;
+            };
+            let rig = run.join("rig");
+            if run.join("run.json").exists() || !rig.join("run.json").is_file() {
+                continue;
+            }
+            match crate::sweep::interrupted_run(&id, &rig) {
+                Ok((meta, result, steps)) => {
+                    match self.save_run(&meta, &result, &[("steps.csv".to_owned(), steps)]) {
+                        Ok(()) => out.push(id),
+                        Err(e) => eprintln!("thrustlab: interrupted run {id} not stored: {e}"),
+                    }
+                }
+                Err(e) => eprintln!("thrustlab: interrupted run {id} not recovered: {e}"),
+            }
+        }
+        Ok(out)
     }
 
     /// The data directory.
@@ -167,7 +209,8 @@ impl Storage {
         Ok(Some((f.meta, f.result)))
     }
 
-    /// The bytes of file `name` of run `id`, if both exist and the file is listed.
+    /// The bytes of file `name` of run `id`, if both exist and the file is listed
+    /// (`name` may name a file in a folder of the run, e.g. `rig/raw.csv`).
     pub fn run_file(&self, id: &str, name: &str) -> Result<Option<Vec<u8>>, StorageError> {
         let Some((meta, result)) = self.load_run(id)? else {
             return Ok(None);
@@ -176,17 +219,23 @@ impl Storage {
             let v = serde_json::json!({"meta": meta, "result": result});
             return Ok(serde_json::to_vec_pretty(&v).ok());
         }
-        if !meta.files.iter().any(|f| f == name) || !valid_id(name) {
+        if !meta.files.iter().any(|f| f == name) || !valid_file_name(name) {
             return Ok(None);
         }
         let Some(dir) = self.run_dir(id) else {
             return Ok(None);
         };
-        let path = dir.join(name);
-        std::fs::read(&path).map(Some).map_err(io(&path))
+        let path = name.split('/').fold(dir, |p, part| p.join(part));
+        match std::fs::read(&path) {
+            Ok(b) => Ok(Some(b)),
+            // Listed but gone (e.g. removed by hand): no such file.
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(io(&path)(e)),
+        }
     }
 
-    /// Deletes run `id`; false if there was none.
+    /// Deletes run `id` with everything in its folder (also the rig files of a sweep);
+    /// false if there was none.
     pub fn delete_run(&self, id: &str) -> Result<bool, StorageError> {
         let Some(dir) = self.run_dir(id) else {
             return Ok(false);
@@ -278,6 +327,23 @@ mod tests {
         assert!(!valid_id("a/b"));
         assert!(!valid_id(".hidden"));
         assert!(!valid_id(""));
+        assert!(valid_file_name("rig/raw.csv"));
+        assert!(valid_file_name("steps.csv"));
+        for bad in [
+            "rig/../run.json",
+            "../rig/raw.csv",
+            "..",
+            "/etc/passwd",
+            "rig//raw.csv",
+            "rig/",
+            "rig\\raw.csv",
+            "..\\run.json",
+            "a/b/c.csv",
+            "rig/%2e%2e",
+            "C:raw.csv",
+        ] {
+            assert!(!valid_file_name(bad), "{bad}");
+        }
     }
 
     #[test]
@@ -297,13 +363,41 @@ mod tests {
         s.save_run(&meta, &result, &[("steps.csv".into(), b"duty\n".to_vec())])
             .expect("save");
         assert_eq!(s.list_runs().expect("list"), vec![meta.clone()]);
-        assert_eq!(s.load_run("r1").expect("load"), Some((meta, result)));
+        assert_eq!(
+            s.load_run("r1").expect("load"),
+            Some((meta.clone(), result.clone()))
+        );
         assert_eq!(
             s.run_file("r1", "steps.csv").expect("file"),
             Some(b"duty\n".to_vec())
         );
         assert_eq!(s.run_file("r1", "other.csv").expect("file"), None);
+        // Files in a folder of the run, when listed.
+        let rig = dir.path().join("runs").join("r1").join("rig");
+        std::fs::create_dir_all(&rig).expect("mkdir");
+        std::fs::write(rig.join("raw.csv"), b"Time (s)\n").expect("write");
+        assert_eq!(
+            s.run_file("r1", "rig/raw.csv").expect("file"),
+            None,
+            "not listed"
+        );
+        let listed = RunMeta {
+            files: vec![
+                "steps.csv".into(),
+                "rig/raw.csv".into(),
+                "rig/gone.csv".into(),
+            ],
+            ..meta.clone()
+        };
+        s.save_run(&listed, &result, &[]).expect("save");
+        assert_eq!(
+            s.run_file("r1", "rig/raw.csv").expect("file"),
+            Some(b"Time (s)\n".to_vec())
+        );
+        assert_eq!(s.run_file("r1", "rig/gone.csv").expect("file"), None);
+        s.save_run(&meta, &result, &[]).expect("save");
         assert!(s.delete_run("r1").expect("delete"));
+        assert!(!rig.exists(), "the rig folder goes with the run");
         assert!(!s.delete_run("r1").expect("delete"));
         assert!(s.list_runs().expect("list").is_empty());
     }

@@ -207,44 +207,195 @@ pub fn steps_csv(steps: &[StepResult]) -> Vec<u8> {
     s.into_bytes()
 }
 
-/// What a sweep recorded: its steps for the API, and every sample and step summary in the
-/// form of stand-driver's run files (`raw.csv`, `summary.csv`).
+/// What a sweep recorded: its steps for the API and the step summaries of its run files
+/// (the raw rows go to the run-file writer as they are taken, see [`RunEvent`]).
 #[derive(Debug, Clone, Default)]
 pub struct SweepRecord {
     /// The measured steps.
     pub steps: Vec<StepResult>,
-    /// One row per cycle.
-    pub raw: Vec<RawRow>,
+    /// Raw rows taken (one per cycle).
+    pub samples: u64,
     /// One summary per measured step.
     pub summaries: Vec<StepSummary>,
 }
 
-impl SweepRecord {
-    /// Writes `raw.csv`, `summary.csv` and `run.json` (from `meta`, with its sample and step
-    /// counts filled in) into `dir`: a run directory `thrustlab identify DIR` imports.
-    pub fn write_run_files(
-        &self,
-        dir: &std::path::Path,
-        meta: &RunMeta,
-    ) -> Result<(), RunFileError> {
-        let meta = RunMeta {
-            steps_completed: self.summaries.len(),
-            samples: self.raw.len() as u64,
+/// The recording and how the program ended.
+pub type SweepOutcome = (SweepRecord, ProgramEnd);
+
+/// What a running sweep sends to its run-file writer (see [`write_run_stream`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunEvent {
+    /// One raw row (one per cycle).
+    Raw(RawRow),
+    /// The summary of a measured step.
+    Summary(StepSummary),
+}
+
+/// Run files written as a sweep goes, once its program has ended.
+#[derive(Debug)]
+pub struct StreamedRun {
+    writer: RunWriter,
+    summaries: usize,
+}
+
+impl StreamedRun {
+    /// Flushes and rewrites `run.json` from `meta` (its outcome and end time), with the
+    /// sample and step counts of what was written.
+    pub fn finish(mut self, meta: &RunMeta) -> Result<(), RunFileError> {
+        self.writer.flush()?;
+        self.writer.write_meta(&RunMeta {
+            steps_completed: self.summaries,
+            samples: self.writer.rows(),
             ..meta.clone()
-        };
-        let mut w = RunWriter::create(dir, meta.plan.unit, &meta)?;
-        for row in &self.raw {
-            w.raw(row)?;
-        }
-        for s in &self.summaries {
-            w.summary(s)?;
-        }
-        w.flush()
+        })
     }
 }
 
-/// The recording and how the program ended.
-pub type SweepOutcome = (SweepRecord, ProgramEnd);
+/// Writes the events of `rx` into stand-driver's run files in `dir` until every sender is
+/// gone (the program has ended); blocks, so it runs on a thread of its own, off the rig
+/// owner's loop. The directory and files (`run.json` from `meta`, outcome `running`) are
+/// created at the first event, so a sweep that never ran leaves nothing; `None` then.
+/// The writer flushes every step and every [`stand_driver::runfile::FLUSH_EVERY`] rows, so
+/// a crash leaves every complete line readable.
+pub fn write_run_stream(
+    rx: std::sync::mpsc::Receiver<RunEvent>,
+    dir: &std::path::Path,
+    meta: &RunMeta,
+) -> Result<Option<StreamedRun>, RunFileError> {
+    let mut run: Option<StreamedRun> = None;
+    for event in rx {
+        let r = match run.as_mut() {
+            Some(r) => r,
+            None => run.insert(StreamedRun {
+                writer: RunWriter::create(dir, meta.plan.unit, meta)?,
+                summaries: 0,
+            }),
+        };
+        match event {
+            RunEvent::Raw(row) => r.writer.raw(&row)?,
+            RunEvent::Summary(s) => {
+                r.writer.summary(&s)?;
+                r.summaries += 1;
+            }
+        }
+    }
+    Ok(run)
+}
+
+/// What [`spawn_run_writer`]'s thread hands back when the sweep has ended.
+pub type RunWriterResult = Result<Option<StreamedRun>, RunFileError>;
+
+/// Starts a thread running [`write_run_stream`] into `dir`: the sender goes to
+/// [`SweepProgram::stream_run_files`], the receiver answers once the program has ended. A
+/// thread of its own rather than a blocking task of the runtime, whose shutdown would wait
+/// for a sweep that is still running.
+pub fn spawn_run_writer(
+    dir: std::path::PathBuf,
+    meta: RunMeta,
+) -> std::io::Result<(
+    std::sync::mpsc::Sender<RunEvent>,
+    oneshot::Receiver<RunWriterResult>,
+)> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let (done_tx, done_rx) = oneshot::channel();
+    std::thread::Builder::new()
+        .name("sweep-run-files".into())
+        .spawn(move || {
+            let _ = done_tx.send(write_run_stream(rx, &dir, &meta));
+        })?;
+    Ok((tx, done_rx))
+}
+
+/// The rig run files of a sweep, as named in its run (relative to the run's folder).
+pub const RIG_FILES: [&str; 3] = ["rig/raw.csv", "rig/summary.csv", "rig/run.json"];
+
+/// The server's record (metadata and result) of sweep `id` whose process stopped while it
+/// ran, from what it left in `rig` (`<data>/runs/<id>/rig`): status `failed`, the steps
+/// summarised in `summary.csv` (like a cancelled sweep's, so identify can use them), their
+/// `steps.csv` (the third item, to store) and the [`RIG_FILES`] there are. The error says
+/// which file is unreadable.
+pub fn interrupted_run(
+    id: &str,
+    rig: &std::path::Path,
+) -> Result<(crate::storage::RunMeta, serde_json::Value, Vec<u8>), String> {
+    let read = |name: &str| {
+        let path = rig.join(name);
+        std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))
+    };
+    let meta: RunMeta = serde_json::from_str(&read(stand_driver::runfile::RUN_FILE)?)
+        .map_err(|e| format!("{}: {e}", rig.join("run.json").display()))?;
+    let steps = steps_from_summary(
+        &read(stand_driver::runfile::SUMMARY_FILE).unwrap_or_default(),
+        meta.plan.unit,
+    );
+    let prop = meta.propeller.name.clone();
+    let mut files = vec!["steps.csv".to_owned(), "run.json".to_owned()];
+    files.extend(
+        RIG_FILES
+            .iter()
+            .filter(|f| {
+                f.strip_prefix("rig/")
+                    .is_some_and(|n| rig.join(n).is_file())
+            })
+            .map(|f| (*f).to_owned()),
+    );
+    // `2026-12-14T20:22:43.123Z` → `2026-12-14T20:22:43Z`, as the server writes it.
+    let created = match meta.started.split_once('.') {
+        Some((secs, _)) => format!("{secs}Z"),
+        None => meta.started.clone(),
+    };
+    let outcome = "interrupted: the server stopped during the sweep";
+    let result = serde_json::json!({"run_id": id, "prop": prop, "plan": meta.plan,
+        "steps": steps, "outcome": outcome});
+    let run = crate::storage::RunMeta {
+        id: id.to_owned(),
+        kind: "sweep".into(),
+        created,
+        label: format!("{prop} sweep, {} steps (interrupted)", steps.len()),
+        prop: Some(prop),
+        status: "failed".into(),
+        files,
+    };
+    let csv = steps_csv(&steps);
+    Ok((run, result, csv))
+}
+
+/// The steps of a run's `summary.csv` (plan unit `unit`), columns found by their headers;
+/// a line without thrust or speed (or cut short) is left out.
+fn steps_from_summary(text: &str, unit: stand_driver::sweep::plan::CommandUnit) -> Vec<StepResult> {
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name);
+    let channel = |i: usize| col(&CHANNELS[i].header());
+    let command = col(stand_driver::runfile::command_header(unit));
+    let thrust_std = col(&CHANNELS[0].std_header());
+    let (thrust, torque, voltage, speed, motor_current) =
+        (channel(0), channel(1), channel(2), channel(5), channel(10));
+    lines
+        .filter_map(|line| {
+            let fields: Vec<&str> = line.split(',').collect();
+            if fields.len() != header.len() {
+                return None;
+            }
+            let get = |c: Option<usize>| c.and_then(|c| fields[c].parse::<f64>().ok());
+            let command = get(command)?;
+            // The command column is in %, the plan's duty 0..1.
+            let command = match unit {
+                stand_driver::sweep::plan::CommandUnit::Duty => command / 100.0,
+                stand_driver::sweep::plan::CommandUnit::ThrottleUs => command,
+            };
+            Some(StepResult {
+                duty: unit.to_demand(command),
+                thrust_n: get(thrust)?,
+                thrust_std_n: get(thrust_std).unwrap_or(0.0),
+                speed_rpm: get(speed)?,
+                torque_nm: get(torque).unwrap_or(0.0),
+                current_a: get(motor_current).unwrap_or(0.0),
+                voltage_v: get(voltage).unwrap_or(0.0),
+            })
+        })
+        .collect()
+}
 
 /// The run-file channels ([`CHANNELS`] order) of sample `s` at demand (duty) `demand`.
 fn channels(s: &Sample, demand: f64) -> [Option<f64>; 12] {
@@ -289,13 +440,17 @@ pub struct SweepProgram {
     seq: Sequencer,
     start: Option<Instant>,
     window: Vec<Sample>,
-    /// Index into `record.raw` where the current measure window began.
-    window_start: usize,
+    /// The raw rows of the current measure window (for its summary).
+    window_rows: Vec<RawRow>,
+    /// Between `MeasureStarted` and `MeasureEnded`.
+    measuring: bool,
     /// The demand sent last cycle (in force while this cycle's sample was taken).
     last_demand: f64,
     record: SweepRecord,
     ctl: JobCtl,
     done: Option<oneshot::Sender<SweepOutcome>>,
+    /// The run-file writer's end; sending never blocks (the channel is unbounded).
+    run_files: Option<std::sync::mpsc::Sender<RunEvent>>,
 }
 
 impl SweepProgram {
@@ -317,14 +472,31 @@ impl SweepProgram {
                 seq,
                 start: None,
                 window: Vec::new(),
-                window_start: 0,
+                window_rows: Vec::new(),
+                measuring: false,
                 last_demand: 0.0,
                 record: SweepRecord::default(),
                 ctl,
                 done: Some(tx),
+                run_files: None,
             },
             rx,
         ))
+    }
+
+    /// Sends every raw row and step summary to `tx` as they are taken (to a
+    /// [`write_run_stream`] on another thread); `tx` is dropped when the program ends.
+    pub fn stream_run_files(&mut self, tx: std::sync::mpsc::Sender<RunEvent>) {
+        self.run_files = Some(tx);
+    }
+
+    fn emit(&mut self, event: RunEvent) {
+        // A writer that failed has dropped its end; its error is reported at the end.
+        if let Some(tx) = &self.run_files
+            && tx.send(event).is_err()
+        {
+            self.run_files = None;
+        }
     }
 }
 
@@ -340,7 +512,8 @@ impl Program for SweepProgram {
             match event {
                 SeqEvent::MeasureStarted(_) => {
                     self.window.clear();
-                    self.window_start = self.record.raw.len();
+                    self.window_rows.clear();
+                    self.measuring = true;
                 }
                 SeqEvent::MeasureEnded(i) => {
                     let spec = self.seq.steps().get(i).copied();
@@ -348,11 +521,12 @@ impl Program for SweepProgram {
                     if let Some(r) = StepResult::from_samples(duty, &self.window) {
                         self.record.steps.push(r);
                     }
-                    let rows = &self.record.raw[self.window_start.min(self.record.raw.len())..];
+                    let rows = std::mem::take(&mut self.window_rows);
+                    self.measuring = false;
                     if let (Some(spec), Some(first), Some(last)) = (spec, rows.first(), rows.last())
                     {
-                        let (mean, std) = channel_stats(rows);
-                        self.record.summaries.push(StepSummary {
+                        let (mean, std) = channel_stats(&rows);
+                        let summary = StepSummary {
                             step: i,
                             direction: spec.direction,
                             repeat: spec.repeat,
@@ -361,7 +535,9 @@ impl Program for SweepProgram {
                             t_s: 0.5 * (first.t_s + last.t_s),
                             mean,
                             std,
-                        });
+                        };
+                        self.emit(RunEvent::Summary(summary.clone()));
+                        self.record.summaries.push(summary);
                     }
                     self.window.clear();
                 }
@@ -376,13 +552,18 @@ impl Program for SweepProgram {
         // The row pairs the sample with the command in force while it was taken.
         let applied = self.last_demand;
         let command = self.plan.unit.from_demand(applied);
-        self.record.raw.push(RawRow {
+        let row = RawRow {
             t_s: t,
             step: self.seq.index(),
             phase: self.seq.phase().as_str(),
             command,
             channels: channels(sample, applied),
-        });
+        };
+        if self.measuring {
+            self.window_rows.push(row);
+        }
+        self.record.samples += 1;
+        self.emit(RunEvent::Raw(row));
         let n = self.seq.steps().len();
         self.ctl.progress(
             self.seq.fraction(t),
@@ -397,6 +578,8 @@ impl Program for SweepProgram {
     }
 
     fn end(&mut self, end: ProgramEnd) {
+        // The writer ends once it has what was sent.
+        self.run_files = None;
         if let Some(tx) = self.done.take() {
             let _ = tx.send((std::mem::take(&mut self.record), end));
         }
@@ -463,8 +646,16 @@ mod tests {
     /// Runs `plan` against a constant-thrust-per-duty stand (thrust = 100 N × duty, with
     /// ±1 N of alternating noise) at 10 ms per sample; returns the steps and the duties.
     fn run(plan: SweepPlan) -> (Vec<StepResult>, Vec<f64>) {
+        let (steps, duties, _) = run_streamed(plan);
+        (steps, duties)
+    }
+
+    /// [`run`], also returning what the program streamed to its run-file writer.
+    fn run_streamed(plan: SweepPlan) -> (Vec<StepResult>, Vec<f64>, Vec<RunEvent>) {
         let jobs = Jobs::new();
         let (mut p, mut rx) = SweepProgram::new(plan, jobs.create(JobKind::Sweep)).expect("plan");
+        let (files_tx, files_rx) = std::sync::mpsc::channel();
+        p.stream_run_files(files_tx);
         let t0 = Instant::now();
         let mut duties = Vec::new();
         let mut duty = 0.0;
@@ -487,12 +678,160 @@ mod tests {
         p.end(ProgramEnd::Completed);
         let (record, end) = rx.try_recv().expect("outcome");
         assert_eq!(end, ProgramEnd::Completed);
-        assert_eq!(record.raw.len(), duties.len(), "one raw row per cycle");
+        assert_eq!(record.samples, duties.len() as u64, "one raw row per cycle");
         assert_eq!(record.summaries.len(), record.steps.len());
         for (sum, step) in record.summaries.iter().zip(&record.steps) {
             assert!((sum.thrust_n().expect("thrust") - step.thrust_n).abs() < 1e-9);
         }
-        (record.steps, duties)
+        // The program let go of the writer's end when it ended: the stream is complete.
+        let events: Vec<RunEvent> = files_rx.iter().collect();
+        (record.steps, duties, events)
+    }
+
+    #[test]
+    fn every_row_and_summary_is_streamed_as_it_is_taken() {
+        let plan = parse(
+            r#"{"kind": "steps", "from": 0.2, "to": 0.4, "count": 2, "settle_s": 0.1,
+                "measure_s": 0.1}"#,
+        )
+        .expect("plan");
+        let (steps, duties, events) = run_streamed(plan.clone());
+        let rows: Vec<&RawRow> = events
+            .iter()
+            .filter_map(|e| match e {
+                RunEvent::Raw(r) => Some(r),
+                RunEvent::Summary(_) => None,
+            })
+            .collect();
+        assert_eq!(rows.len(), duties.len());
+        assert!(
+            rows.windows(2).all(|w| w[0].t_s < w[1].t_s),
+            "in time order"
+        );
+        // Each summary follows the last row of its measure window and averages those rows.
+        let mut seen = 0;
+        for (k, e) in events.iter().enumerate() {
+            let RunEvent::Summary(s) = e else { continue };
+            let window: Vec<&RawRow> = events[..k]
+                .iter()
+                .filter_map(|e| match e {
+                    RunEvent::Raw(r) if r.step == s.step && r.phase == "measure" => Some(r),
+                    _ => None,
+                })
+                .collect();
+            assert_eq!(window.len(), s.samples, "step {}", s.step);
+            let mean = window.iter().filter_map(|r| r.channels[0]).sum::<f64>() / s.samples as f64;
+            assert!((s.thrust_n().expect("thrust") - mean).abs() < 1e-9);
+            assert!((s.thrust_n().expect("thrust") - steps[seen].thrust_n).abs() < 1e-9);
+            seen += 1;
+        }
+        assert_eq!(seen, steps.len());
+
+        // The writer turns the stream into run files with one line per row and summary.
+        let dir = tempfile::tempdir().expect("tempdir");
+        let run_dir = dir.path().join("rig");
+        let (tx, rx) = std::sync::mpsc::channel();
+        for e in events {
+            tx.send(e).expect("open");
+        }
+        drop(tx);
+        let meta = test_meta(plan);
+        let run = write_run_stream(rx, &run_dir, &meta)
+            .expect("written")
+            .expect("events");
+        run.finish(&meta).expect("finished");
+        let lines = |f: &str| {
+            std::fs::read_to_string(run_dir.join(f))
+                .expect("file")
+                .lines()
+                .count()
+        };
+        assert_eq!(lines("raw.csv"), 1 + duties.len());
+        assert_eq!(lines("summary.csv"), 1 + steps.len());
+        let written: RunMeta =
+            serde_json::from_slice(&std::fs::read(run_dir.join("run.json")).expect("meta"))
+                .expect("json");
+        assert_eq!(written.samples, duties.len() as u64);
+        assert_eq!(written.steps_completed, steps.len());
+    }
+
+    #[test]
+    fn a_sweep_that_never_ran_leaves_no_files() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let (tx, rx) = std::sync::mpsc::channel::<RunEvent>();
+        drop(tx);
+        let run = write_run_stream(
+            rx,
+            &dir.path().join("rig"),
+            &test_meta(SweepPlan::default()),
+        )
+        .expect("nothing to write");
+        assert!(run.is_none());
+        assert!(!dir.path().join("rig").exists());
+    }
+
+    #[test]
+    fn steps_are_read_back_from_a_summary_by_its_headers() {
+        use stand_driver::sweep::plan::CommandUnit;
+        let mut text = format!(
+            "Step,Direction,Repeat,{},Samples,Time (s)",
+            stand_driver::runfile::command_header(CommandUnit::ThrottleUs)
+        );
+        for c in CHANNELS {
+            text.push_str(&format!(",{},{}", c.header(), c.std_header()));
+        }
+        // 1500 µs is half the demand; channels: thrust 12 ± 0.5 N, torque 0.3, voltage 24,
+        // optical speed 6000 r/min, motor current 8 A; the second line is cut short.
+        let values = [
+            "12", "0.5", "0.3", "0", "24", "0", "", "", "", "", "6000", "1", "", "", "", "", "",
+            "", "", "", "8", "0", "", "",
+        ];
+        text.push_str(&format!(
+            "\n0,up,0,1500,25,1.2,{}\n1,up,0,1600",
+            values.join(",")
+        ));
+        let steps = steps_from_summary(&text, CommandUnit::ThrottleUs);
+        assert_eq!(
+            steps,
+            vec![StepResult {
+                duty: 0.5,
+                thrust_n: 12.0,
+                thrust_std_n: 0.5,
+                speed_rpm: 6000.0,
+                torque_nm: 0.3,
+                current_a: 8.0,
+                voltage_v: 24.0,
+            }]
+        );
+    }
+
+    fn test_meta(plan: SweepPlan) -> RunMeta {
+        use stand_driver::runfile::{AirMeta, EscMeta, MotorMeta, OutcomeMeta, PropellerMeta};
+        RunMeta {
+            format_version: 1,
+            software_version: "test".into(),
+            started: "2026-12-14T20:22:43.000Z".into(),
+            finished: None,
+            rig: "virtual".into(),
+            esc: "virtual".into(),
+            propeller: PropellerMeta {
+                name: "15x8".into(),
+                diameter_m: 0.381,
+                pitch_m: 0.2032,
+            },
+            motor: MotorMeta {
+                name: "at4125-540kv".into(),
+                pole_pairs: Some(7),
+            },
+            esc_info: EscMeta::default(),
+            air: AirMeta::default(),
+            plan,
+            limits: crate::rig::limits::for_prop("15x8"),
+            seed: None,
+            steps_completed: 0,
+            samples: 0,
+            outcome: OutcomeMeta::Running,
+        }
     }
 
     #[test]

@@ -24,6 +24,7 @@ async fn health_openapi_and_rig_state() {
     assert_eq!(v["openapi"], "3.1.0");
     for p in [
         "/api/rig/arm",
+        "/api/rig/mount",
         "/api/sweeps/{id}",
         "/api/speed-tests",
         "/api/identify",

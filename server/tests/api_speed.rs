@@ -80,13 +80,13 @@ async fn speed_test_tracks_the_step_at_the_requested_rate() {
 }
 
 #[tokio::test]
-/// Over a VESC UART paced at 115200 baud the loop runs as fast as the link allows (the wire
-/// carries ≈ 3.5 ms per cycle; the virtual rig's pacer adds its chunking on top) and still
-/// tracks the step. Measured here: ≈ 180 Hz against the 250 Hz asked.
+/// Over a VESC UART paced at 115200 baud the pipelined loop holds 250 Hz (each cycle's
+/// SET_DUTY + GET_VALUES_SELECTIVE exchange is ≈ 3.4 ms on the wire, crossing it while the
+/// owner waits for the next tick) and tracks the step. Measured here: 250.0 Hz, jitter
+/// 0.3–0.4 ms; the bound leaves room for a loaded machine (the ceiling, ≈ 280 Hz, is
+/// stand-driver's `cycle` benchmark).
 async fn the_speed_loop_runs_over_a_paced_115200_baud_vesc_uart() {
     use stand_driver::sim::{Pacing, VirtualRigConfig};
-    use thrustlab::rig::stand_link::LinkedStand;
-    use thrustlab::rig::{RigHandle, limits};
     let _turn = ONE_AT_A_TIME.lock().await;
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = VirtualRigConfig::preset("15x8", 3).unwrap();
@@ -94,17 +94,7 @@ async fn the_speed_loop_runs_over_a_paced_115200_baud_vesc_uart() {
         esc_baud: 115_200,
         board_baud: 921_600,
     });
-    let (stand, truth) = LinkedStand::virtual_rig_with(cfg).unwrap();
-    let info = thrustlab::RigInfo {
-        loop_rate_hz: 250.0,
-        ..thrustlab::RigInfo::from_truth(&truth, "15x8")
-    };
-    let st = thrustlab::AppState::new(
-        RigHandle::spawn(Box::new(stand), limits::for_prop("15x8")),
-        info,
-        thrustlab::storage::Storage::open(dir.path()).unwrap(),
-        thrustlab::security::SecurityConfig::loopback(8080),
-    );
+    let st = state_with_rig(dir.path(), cfg, |i| i.loop_rate_hz = 250.0);
     ready(&st).await;
     let app = thrustlab::app(st);
     arm(&app, ALICE).await;
@@ -125,7 +115,7 @@ async fn the_speed_loop_runs_over_a_paced_115200_baud_vesc_uart() {
         r["jitter_ms"].as_f64().unwrap()
     );
     assert_eq!(r["target_rate_hz"], 250.0);
-    assert!(rate > 150.0 && rate < 255.0, "{rate} Hz");
+    assert!(rate > 225.0 && rate < 252.0, "{rate} Hz");
     let last = r["speed_rpm"]
         .as_array()
         .unwrap()
@@ -134,4 +124,143 @@ async fn the_speed_loop_runs_over_a_paced_115200_baud_vesc_uart() {
         .as_f64()
         .unwrap();
     assert!((last - 4000.0).abs() < 60.0, "final speed {last}");
+}
+
+/// A short ADRC step (0.3 s + 0.5 s) on `app`, armed by ALICE; returns the job's result.
+async fn short_adrc_step(app: &axum::Router, adrc: serde_json::Value) -> serde_json::Value {
+    let body = json!({"controller": "adrc", "adrc": adrc,
+        "step": {"from_rpm": 2000.0, "to_rpm": 3000.0, "hold_s": 0.5, "pre_s": 0.3}});
+    let (s, v) = call(app, "POST", "/api/speed-tests", Some(ALICE), Some(body)).await;
+    assert_eq!(s, StatusCode::ACCEPTED, "{v}");
+    let id = v["id"].as_str().unwrap().to_owned();
+    let job = wait_job(app, "/api/speed-tests", &id, Duration::from_secs(15)).await;
+    assert_eq!(job["status"], "done", "{job}");
+    job["result"].clone()
+}
+
+#[tokio::test]
+async fn without_identified_motor_constants_b0_comes_from_the_rig_and_says_so() {
+    let _turn = ONE_AT_A_TIME.lock().await;
+    let dir = tempfile::tempdir().unwrap();
+    let st = state(dir.path());
+    ready(&st).await;
+    let app = thrustlab::app(st.clone());
+    let rig_b0 = st.info().b0;
+
+    // Nothing identified yet.
+    let (s, d) = call(&app, "GET", "/api/speed-tests/defaults", None, None).await;
+    assert_eq!(s, StatusCode::OK, "{d}");
+    assert_eq!(d["b0"].as_f64().unwrap(), rig_b0, "{d}");
+    assert_eq!(d["b0_source"], "rig preset", "{d}");
+    assert!(d["b0_params_id"].is_null(), "{d}");
+    assert!(d["b0_note"].as_str().unwrap().contains("identif"), "{d}");
+
+    // A sweep and its identification give the propeller, not the motor's inertia.
+    arm(&app, ALICE).await;
+    let (s, v) = call(
+        &app,
+        "POST",
+        "/api/sweeps",
+        Some(ALICE),
+        Some(short_sweep()),
+    )
+    .await;
+    assert_eq!(s, StatusCode::ACCEPTED, "{v}");
+    let sweep = wait_job(
+        &app,
+        "/api/sweeps",
+        v["id"].as_str().unwrap(),
+        Duration::from_secs(15),
+    )
+    .await;
+    assert_eq!(sweep["status"], "done", "{sweep}");
+    let (s, ident) = call(&app, "POST", "/api/identify", None, Some(json!({}))).await;
+    assert_eq!(s, StatusCode::OK, "{ident}");
+    let params_id = ident["params_id"].as_str().unwrap().to_owned();
+    let (_, d) = call(&app, "GET", "/api/speed-tests/defaults", None, None).await;
+    assert_eq!(d["b0_source"], "rig preset", "{d}");
+    assert_eq!(d["b0"].as_f64().unwrap(), rig_b0);
+    let note = d["b0_note"].as_str().unwrap();
+    assert!(
+        note.contains(&params_id) && note.contains(" J"),
+        "the note names the set and the missing J: {note}"
+    );
+
+    let r = short_adrc_step(&app, json!({"omega_o": 150.0, "omega_c": 30.0})).await;
+    assert_eq!(r["b0_source"], "rig preset", "{r}");
+    assert_eq!(r["b0_default_source"], "rig preset");
+    assert_eq!(r["b0_default"].as_f64().unwrap(), rig_b0);
+    assert_eq!(r["gains"]["b0"].as_f64().unwrap(), rig_b0);
+    assert!(r["b0_params_id"].is_null());
+    assert_eq!(r["b0_note"], d["b0_note"]);
+}
+
+#[tokio::test]
+async fn identified_motor_constants_set_the_default_b0_of_a_speed_test() {
+    let _turn = ONE_AT_A_TIME.lock().await;
+    let dir = tempfile::tempdir().unwrap();
+    let st = state(dir.path());
+    ready(&st).await;
+    let app = thrustlab::app(st.clone());
+    let rig_b0 = st.info().b0;
+    // An identified set as `POST /api/identify` stores it, with the motor's constants (as a
+    // dynamic fit of the sweep's transients gives them): J 30 % above the virtual rig's, so
+    // the identified b0 differs from the rig's.
+    let truth = stand_driver::sim::RigConfig::preset("15x8", 1)
+        .map(|c| stand_driver::sim::TrueParams::new(&c))
+        .unwrap();
+    let (k_t, r_a, j) = (truth.k_t_nm_per_a, truth.r_a_ohm, 1.3 * truth.j_kg_m2);
+    let expected = k_t / (j * r_a);
+    assert!(
+        (expected / rig_b0 - 1.0).abs() > 0.1,
+        "{expected} vs {rig_b0}"
+    );
+    *st.params.lock().unwrap() = Some(json!({"id": "params-test-1", "rig": "virtual",
+        "propellers": {"15x8": {"k_t_n_per_rad_s2": truth.k_t_n_per_rad_s2,
+            "k_q_nm_per_rad_s2": truth.k_q_nm_per_rad_s2,
+            "motor": {"k_t": k_t, "r_a": r_a, "j": j}}}}));
+
+    let (s, d) = call(&app, "GET", "/api/speed-tests/defaults", None, None).await;
+    assert_eq!(s, StatusCode::OK, "{d}");
+    assert_eq!(d["b0_source"], "identified", "{d}");
+    assert_eq!(d["b0_params_id"], "params-test-1");
+    assert!(
+        (d["b0"].as_f64().unwrap() / expected - 1.0).abs() < 1e-12,
+        "{d}"
+    );
+    assert!(d["b0_note"].is_null(), "{d}");
+
+    arm(&app, ALICE).await;
+    let r = short_adrc_step(&app, json!({"omega_o": 150.0, "omega_c": 30.0})).await;
+    assert_eq!(r["b0_source"], "identified", "{r}");
+    assert_eq!(r["b0_params_id"], "params-test-1");
+    let used = r["gains"]["b0"].as_f64().unwrap();
+    assert!(
+        (used / expected - 1.0).abs() < 1e-12,
+        "ran with b0 = {used}"
+    );
+    assert_eq!(r["b0_default"].as_f64().unwrap(), used);
+    // It still tracks: b0 30 % low is well within what the observer absorbs.
+    let last = r["speed_rpm"].as_array().unwrap().last().unwrap();
+    assert!((last.as_f64().unwrap() - 3000.0).abs() < 40.0, "{last}");
+
+    // A b0 in the request wins, and the result says so.
+    let r = short_adrc_step(&app, json!({"b0": 1234.5})).await;
+    assert_eq!(r["b0_source"], "request", "{r}");
+    assert_eq!(r["gains"]["b0"], 1234.5);
+    assert_eq!(r["b0_default_source"], "identified");
+
+    // A set whose motor lacks J falls back to the rig, naming J.
+    *st.params.lock().unwrap() = Some(json!({"id": "params-test-2",
+        "propellers": {"15x8": {"motor": {"k_t": k_t, "r_a": r_a}}}}));
+    let (_, d) = call(&app, "GET", "/api/speed-tests/defaults", None, None).await;
+    assert_eq!(d["b0_source"], "rig preset", "{d}");
+    assert_eq!(d["b0"].as_f64().unwrap(), rig_b0);
+    assert!(
+        d["b0_note"]
+            .as_str()
+            .unwrap()
+            .contains("params-test-2 have no motor inertia J"),
+        "{d}"
+    );
 }

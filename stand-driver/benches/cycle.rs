@@ -1,14 +1,16 @@
 //! Closed-loop cycle rate: one SET_DUTY plus one GET_VALUES_SELECTIVE round trip to the
-//! virtual ESC over a pseudo-terminal, as a speed controller would run it.
+//! virtual ESC over a pseudo-terminal, as a speed controller runs it, the former two-write
+//! form (the baseline) against the server's one-write form.
 //!
 //! With 115200-baud pacing the wire bounds the rate: SET_DUTY is 10 bytes, the request 10,
-//! the reply (ERPM, v_in, duty, motor current) 22, so ≈ 42 bytes × 10 bits ≈ 3.6 ms, i.e.
-//! ≈ 280 cycles/s. Unpaced, the pty and the two event loops are the limit.
+//! the reply (eRPM, motor current, fault code: the server's per-cycle fields) 19, so 39
+//! bytes × 10 bits = 3.39 ms, i.e. ≤ 295 cycles/s. Unpaced, the pty and the two event loops
+//! are the limit.
 //!
 //! `cargo bench -p stand-driver --bench cycle`: divan's throughput column is cycles/s.
-//! Measured on the shared 2-core box (load 4–7 from other builds): unpaced median
-//! 12–60 µs per cycle (≈ 16 000–80 000 cycles/s; mean ≥ 10 000/s), paced median
-//! ≈ 4.1 ms (≈ 240 cycles/s, 85 % of the wire budget).
+//! Measured on the shared 2-core box (one run, both forms back to back): paced, median
+//! 3.66 ms one-write against 3.45 ms two-write (both at the wire's 3.39 ms; ≈ 275–290
+//! cycles/s); unpaced, median 15.1 µs against 19.0 µs (0.79×).
 
 use divan::Bencher;
 use divan::counter::ItemsCount;
@@ -21,7 +23,7 @@ fn main() {
     divan::main();
 }
 
-const MASK: u32 = fields::AVG_MOTOR_CURRENT | fields::DUTY | fields::ERPM | fields::V_IN;
+const MASK: u32 = fields::AVG_MOTOR_CURRENT | fields::ERPM | fields::FAULT;
 
 struct Fixture {
     rt: tokio::runtime::Runtime,
@@ -58,8 +60,9 @@ fn fixture(paced: bool) -> Fixture {
     }
 }
 
+/// The former cycle, the baseline: SET_DUTY and the request as two writes, then the reply.
 #[divan::bench(args = [false, true], sample_count = 30, sample_size = 20)]
-fn set_duty_get_values_selective(bencher: Bencher, paced: bool) {
+fn two_writes_then_reply(bencher: Bencher, paced: bool) {
     let mut f = fixture(paced);
     let mut duty = 0.0;
     bencher.counter(ItemsCount::new(1usize)).bench_local(|| {
@@ -68,6 +71,28 @@ fn set_duty_get_values_selective(bencher: Bencher, paced: bool) {
         f.rt.block_on(async {
             f.client.set_duty(duty).await.expect("set duty");
             f.client.get_values_selective(MASK).await.expect("values")
+        })
+    });
+    f.rt.block_on(async {
+        let _ = f.client.set_duty(0.0).await;
+    });
+}
+
+/// The server's cycle: SET_DUTY and the request in one write, the reply collected next
+/// (back to back here, so this is the round trip; the server overlaps it with its wait
+/// for the next tick).
+#[divan::bench(args = [false, true], sample_count = 30, sample_size = 20)]
+fn one_write_then_reply(bencher: Bencher, paced: bool) {
+    let mut f = fixture(paced);
+    let mut duty = 0.0;
+    bencher.counter(ItemsCount::new(1usize)).bench_local(|| {
+        duty = if duty > 0.0 { 0.0 } else { 0.02 };
+        f.rt.block_on(async {
+            f.client
+                .set_duty_and_request(duty, MASK, true)
+                .await
+                .expect("send");
+            f.client.receive_values_selective().await.expect("values")
         })
     });
     f.rt.block_on(async {

@@ -135,6 +135,63 @@ async fn vesc_commands_are_encoded_and_stale_replies_dropped() {
 }
 
 #[tokio::test]
+async fn vesc_pipelined_cycles_send_duty_and_request_together_and_collect_replies_later() {
+    let (link, mut dev) = pair();
+    let mut client = VescClient::new(link).with_timeout(Duration::from_millis(300));
+    let mask = fields::ERPM | fields::FAULT;
+    // A stale reply waits in the link: a fresh cycle drops it before it asks.
+    let mut stale = Vec::new();
+    let old = Values {
+        erpm: 1,
+        ..Values::default()
+    };
+    encode_reply(&Reply::ValuesSelective { mask, values: old }, &mut stale);
+    dev.write_all(&stale).await.expect("write");
+    tokio::time::sleep(Duration::from_millis(20)).await;
+    client
+        .set_duty_and_request(0.25, mask, true)
+        .await
+        .expect("send");
+    // A second cycle goes out before the first reply came back (two requests in flight).
+    client
+        .set_duty_and_request(0.5, mask, false)
+        .await
+        .expect("send");
+    let mut dec = FrameDecoder::new();
+    let mut replies = Vec::new();
+    for (duty, erpm) in [(0.25, 1000), (0.5, 2000)] {
+        assert_eq!(
+            read_command(&mut dev, &mut dec).await,
+            Command::SetDuty(duty)
+        );
+        assert_eq!(
+            read_command(&mut dev, &mut dec).await,
+            Command::GetValuesSelective { mask }
+        );
+        let values = Values {
+            erpm,
+            ..Values::default()
+        };
+        encode_reply(&Reply::ValuesSelective { mask, values }, &mut replies);
+    }
+    dev.write_all(&replies).await.expect("write");
+    for erpm in [1000, 2000] {
+        let (m, v) = client.receive_values_selective().await.expect("reply");
+        assert_eq!((m, v.erpm), (mask, erpm), "in order, the stale one skipped");
+    }
+    let stats = client.stats();
+    assert_eq!(
+        (stats.commands, stats.replies, stats.skipped_frames),
+        (4, 2, 1)
+    );
+    // Nothing more comes: the next receive is a timeout, not a hang.
+    assert!(matches!(
+        client.receive_values_selective().await,
+        Err(ClientError::Timeout { .. })
+    ));
+}
+
+#[tokio::test]
 async fn vesc_silence_is_a_timeout_and_a_closed_link_is_lost() {
     let (link, dev) = pair();
     let mut client = VescClient::new(link).with_timeout(Duration::from_millis(50));

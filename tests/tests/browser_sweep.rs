@@ -1,13 +1,14 @@
-//! A short sweep recorded from the sweep page on the virtual rig, then fitted on the
-//! identify page (measured points against the model curve and its band), and listed on the
-//! runs page.
+//! Short sweeps of both propellers recorded from the sweep page on the virtual rig (choosing
+//! the 21×10 mounts it), fitted side by side on the identify page (measured points against
+//! the model curve and its band), and listed on the runs page.
 
 use std::time::Duration;
 
 use thrustlab_tests::{Browser, TestServer};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_sweep_from_the_sweep_page_is_fitted_on_the_identify_page() -> anyhow::Result<()> {
+async fn sweeps_of_both_propellers_are_fitted_side_by_side_on_the_identify_page()
+-> anyhow::Result<()> {
     let Some(browser) = Browser::start().await? else {
         return Ok(());
     };
@@ -57,17 +58,47 @@ async fn a_sweep_from_the_sweep_page_is_fitted_on_the_identify_page() -> anyhow:
         );
         browser.screenshot("sweep-done").await?;
 
+        // The 21×10: the page says the virtual rig mounts it; the same plan runs on it.
+        let first_run = browser.text("#sweep-run-link").await?;
+        browser.select("#prop", "21x10").await?;
+        let note = browser.text("#mount-note").await?;
+        assert!(note.contains("mounts the 21x10"), "mount note: {note}");
+        browser.click("#start-sweep").await?;
+        let first = serde_json::to_string(&first_run)?;
+        browser
+            .wait_js(
+                &format!(
+                    "const t = document.getElementById('sweep-run-link').textContent; \
+                     return t.includes('run ') && t !== {first} && \
+                     document.querySelectorAll('#sweep-results tbody tr').length === 5;"
+                ),
+                Duration::from_secs(60),
+            )
+            .await?;
+        let rig = browser.api_get("/api/rig").await?;
+        assert_eq!(rig["prop"], "21x10", "{rig}");
+
         browser.open(&server.url("/identify")).await?;
         browser
-            .wait_for("#run-list input.run-pick", Duration::from_secs(5))
-            .await?
-            .click()
+            .wait_js(
+                "return document.querySelectorAll('#run-list input.run-pick').length === 2;",
+                Duration::from_secs(5),
+            )
+            .await?;
+        browser
+            .client
+            .execute(
+                "document.querySelectorAll('#run-list input.run-pick').forEach(i => { if (!i.checked) i.click(); });",
+                vec![],
+            )
             .await?;
         browser.click("#fit").await?;
-        let n = browser
-            .wait_chart("fit-chart-15x8", Duration::from_secs(20))
-            .await?;
-        assert!(n > 5, "points and model curve plotted: {n}");
+        for prop in ["15x8", "21x10"] {
+            let n = browser
+                .wait_chart(&format!("fit-chart-{prop}"), Duration::from_secs(20))
+                .await?;
+            assert!(n > 5, "{prop}: points and model curve plotted: {n}");
+        }
         let rows = browser
             .client
             .execute(
@@ -95,20 +126,24 @@ async fn a_sweep_from_the_sweep_page_is_fitted_on_the_identify_page() -> anyhow:
         browser.screenshot("runs-with-sweep").await?;
 
         // Deleting asks first, then removes the run on the server.
-        browser.click("#runs-table .delete-run").await?;
-        browser
-            .wait_for("#delete-dialog[open] #delete-confirm", Duration::from_secs(5))
-            .await?
-            .click()
-            .await?;
-        browser
-            .wait_js(
-                "return document.querySelector('#runs-table tbody').textContent.includes('No runs yet');",
-                Duration::from_secs(5),
-            )
-            .await?;
+        for left in [1, 0] {
+            browser.click("#runs-table .delete-run").await?;
+            browser
+                .wait_for("#delete-dialog[open] #delete-confirm", Duration::from_secs(5))
+                .await?
+                .click()
+                .await?;
+            browser
+                .wait_js(
+                    &format!(
+                        "return document.querySelectorAll('#runs-table .delete-run').length === {left};"
+                    ),
+                    Duration::from_secs(5),
+                )
+                .await?;
+        }
         let runs = browser.api_get("/api/runs").await?;
-        assert_eq!(runs, serde_json::json!([]), "the run is gone");
+        assert_eq!(runs, serde_json::json!([]), "the runs are gone");
         assert!(browser.js_errors().await?.is_empty());
         anyhow::Ok(())
     }

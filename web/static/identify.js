@@ -1,6 +1,7 @@
 // Identify page: choose sweep runs, fit (POST /api/identify), show measured thrust against the
 // fitted model with its 95 % confidence band per propeller (the paper's Fig. 5), the parameter
-// table and the diagnostics, and offer the parameter file for download.
+// table and the diagnostics, the motor constants beside them (with the reasons for those the
+// data could not give), and offer the parameter file for download.
 'use strict';
 (() => {
   const { $, api, sig } = TL;
@@ -83,6 +84,50 @@
     return '–';
   }
 
+  /** Motor constants of the report, SI: key, symbol, unit. */
+  const MOTOR = [
+    ['k_t_nm_per_a', 'K_t', 'N·m/A'],
+    ['k_e_v_s_per_rad', 'K_e', 'V·s/rad'],
+    ['kv_rpm_per_v', 'Kv', 'r/min/V'],
+    ['r_a_ohm', 'R_a', 'Ω'],
+    ['i0_a', 'I₀', 'A'],
+    ['j_kg_m2', 'J', 'kg·m²'],
+    ['b_nm_s_per_rad', 'B', 'N·m·s/rad'],
+    ['t_f_nm', 'T_f', 'N·m'],
+    ['l_a_h', 'L_a', 'H'],
+  ];
+
+  /** The motor rows of propeller `name` into `body`, its refusals and remarks into `box`. */
+  function showMotor(name, m, body, box) {
+    if (!m || typeof m !== 'object') return;
+    const rows = MOTOR.filter(([k]) => m[k] && typeof m[k].value === 'number');
+    rows.forEach(([k, symbol, unit], i) => {
+      const v = m[k];
+      const tr = body.insertRow();
+      if (i === 0) cell(tr, name, 'th').rowSpan = rows.length;
+      const label = cell(tr, `${symbol} (${unit})`);
+      if (k === 'k_t_nm_per_a' && m.k_t_source) label.title = `from the ${m.k_t_source}`;
+      cell(tr, sig(v.value));
+      cell(tr, v.std_err == null ? '–' : sig(v.std_err));
+      cell(tr, interval(v.ci95));
+    });
+    const lines = [];
+    if (m.error) lines.push(m.error);
+    const refused = Array.isArray(m.not_identifiable) ? m.not_identifiable : [];
+    for (const n of refused) lines.push(`${n.symbol || n.parameter} refused: ${n.reason}`);
+    if (m.k_t_source && m.k_t_source.startsWith('K_e')) lines.push('K_t is taken equal to K_e (paper eq. 19)');
+    if (lines.length === 0) return;
+    const h = document.createElement('h3');
+    h.textContent = `Motor, ${name}: ${m.status === 'identified' ? 'identified' : m.status === 'partial' ? 'partly identified' : 'not identified'}`;
+    const ul = document.createElement('ul');
+    for (const line of lines) {
+      const li = document.createElement('li');
+      li.textContent = line;
+      ul.appendChild(li);
+    }
+    box.append(h, ul);
+  }
+
   function diagnosticsText(d) {
     if (d == null) return [];
     if (typeof d === 'string') return [d];
@@ -106,6 +151,10 @@
     body.replaceChildren();
     const diag = $('diagnostics');
     diag.replaceChildren();
+    const motorBody = $('motor-table').tBodies[0];
+    motorBody.replaceChildren();
+    const refusedBox = $('motor-refused');
+    refusedBox.replaceChildren();
     const props = propellers(report);
     if (props.length === 0) {
       TL.showError(new Error('the identify report holds no propeller'), 'fit-status');
@@ -150,6 +199,7 @@
         cell(tr, v.std_err == null ? '–' : sig(v.std_err));
         cell(tr, interval(v.ci95));
       });
+      showMotor(name, p.motor, motorBody, refusedBox);
       const lines = diagnosticsText(p.diagnostics);
       if (lines.length) {
         const h = document.createElement('h3');

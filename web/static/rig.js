@@ -75,6 +75,26 @@
     setDuty(0);
   });
 
+  // The mounted propeller; on the virtual rig another preset (with its motor) can be
+  // mounted while the motor is at rest.
+  function showMounted(rig) {
+    if (!rig || typeof rig.prop !== 'string') return;
+    const where = rig.virtual ? 'virtual rig' : 'hardware, mounted by hand';
+    $('mounted-note').textContent = `mounted: ${rig.prop} (${where})`;
+    $('mount-form').hidden = !rig.virtual;
+    if (rig.virtual) $('mount-prop').value = rig.prop;
+  }
+  TL.api('GET', '/api/rig').then(showMounted, () => {});
+  $('mount-form').addEventListener('submit', async (e) => {
+    e.preventDefault();
+    try {
+      showMounted(await TL.api('POST', '/api/rig/mount', { prop: $('mount-prop').value }));
+      TL.clearError();
+    } catch (err) {
+      TL.showError(err);
+    }
+  });
+
   $('tare').addEventListener('click', async () => {
     try {
       await TL.api('POST', '/api/rig/tare', {});

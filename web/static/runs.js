@@ -25,7 +25,10 @@
     const base = `/api/runs/${encodeURIComponent(run.id)}`;
     td.replaceChildren(link(base, 'metadata (JSON)'));
     for (const n of fileNames(run)) {
-      td.append(' · ', link(`${base}/files/${encodeURIComponent(n)}`, n, true));
+      // A sweep's rig files are in a folder: `rig/raw.csv` keeps its `/` in the URL.
+      const a = link(`${base}/files/${n.split('/').map(encodeURIComponent).join('/')}`, n, true);
+      if (n.startsWith('rig/')) a.title = 'stand-driver run file, written as the sweep goes (thrustlab identify imports the three together)';
+      td.append(' · ', a);
     }
   }
 

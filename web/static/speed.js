@@ -39,6 +39,23 @@
     return body;
   }
 
+  /** Shows the default b0 (GET /api/speed-tests/defaults or a result) and where it came from. */
+  function showDefaultB0(d) {
+    if (!d || typeof d.b0 !== 'number') return;
+    const from = d.b0_source === 'identified' ? `identified parameters ${d.b0_params_id || ''}`.trim() : 'rig preset';
+    $('b0').placeholder = `default ${TL.sig(d.b0)} (${d.b0_source || 'rig preset'})`;
+    TL.setText('b0-default', `default b₀ = ${TL.sig(d.b0)} (rad/s²)/V from the ${from}${d.b0_note ? ` – ${d.b0_note}` : ''}`);
+  }
+
+  async function loadDefaults() {
+    try {
+      showDefaultB0(await api('GET', '/api/speed-tests/defaults'));
+    } catch (err) {
+      TL.setText('b0-default', `default b₀ unknown: ${err.message}`);
+    }
+  }
+  loadDefaults();
+
   function gainsText(test) {
     const g = test.result.gains || test.request[test.request.controller] || {};
     return Object.entries(g).filter(([, v]) => typeof v === 'number').map(([k, v]) => `${k}=${TL.sig(v, 3)}`).join(' ');
@@ -76,7 +93,9 @@
     dist.clear();
     dist.addSeries('disturbance', { color: '#d9480f' });
     dist.setData('disturbance', r.t_s, r.disturbance || []);
-    if (typeof r.b0_default === 'number') $('b0').placeholder = `rig default ${TL.sig(r.b0_default)}`;
+    if (typeof r.b0_default === 'number') {
+      showDefaultB0({ b0: r.b0_default, b0_source: r.b0_default_source, b0_params_id: r.b0_params_id, b0_note: r.b0_note });
+    }
     const m = r.metrics || {};
     $('rise-time').textContent = m.rise_time_s == null ? 'not reached' : fmt(m.rise_time_s, 3);
     $('settling-time').textContent = m.settling_time_s == null ? 'not settled' : fmt(m.settling_time_s, 3);
@@ -184,7 +203,7 @@
     let gains;
     try {
       gains = { omega_o: num('omega_o'), omega_c: num('omega_c'), b0: optNum('b0') };
-      // The simulation needs b0: without one typed in, take the rig's default the last test used.
+      // The simulation needs b0: without one typed in, take the default the last test used.
       if (gains.b0 === null && current) gains.b0 = current.result.gains?.b0 ?? current.result.b0_default ?? null;
     } catch (err) {
       TL.showError(err, 'speed-status');

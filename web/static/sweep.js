@@ -137,8 +137,18 @@
   });
 })();
 
-// Preselect the propeller the rig reports as mounted.
+// Preselect the propeller the rig reports as mounted; on the virtual rig, say that choosing
+// the other preset mounts it (with its motor) when the sweep starts.
 TL.api('GET', '/api/rig').then((rig) => {
   const sel = document.getElementById('prop');
-  if (rig && typeof rig.prop === 'string' && [...sel.options].some((o) => o.value === rig.prop)) sel.value = rig.prop;
+  if (!rig || typeof rig.prop !== 'string') return;
+  if ([...sel.options].some((o) => o.value === rig.prop)) sel.value = rig.prop;
+  const note = () => {
+    const other = sel.value !== rig.prop;
+    TL.setText('mount-note', !other ? `${rig.prop} is mounted`
+      : rig.virtual ? `the virtual rig mounts the ${sel.value} (with its motor) when the sweep starts`
+        : `the rig reports ${rig.prop} mounted: make sure the ${sel.value} is on the stand`);
+  };
+  sel.addEventListener('change', note);
+  note();
 }, () => {});

@@ -1,11 +1,20 @@
 //! `POST /api/identify`: fits `F = C_th n²` and `Q = C_q n²` per propeller from stored sweep
-//! runs (identify's through-origin least squares and residual diagnostics), stores a
-//! parameter file and makes it the server's current parameters.
+//! runs (identify's through-origin least squares and residual diagnostics), identifies the
+//! motor (paper eqs. 16–20) from the runs' stand-driver files in `<data>/runs/<id>/rig/`
+//! where there are some, stores a parameter file and makes it the server's current
+//! parameters.
+//!
+//! The motor part never fails the request: runs without rig files, files that cannot be
+//! imported and constants the data cannot support are reported with the reason, and the
+//! propeller fit (from the stored steps) stands on its own.
 
 use std::collections::BTreeMap;
+use std::path::{Path as FsPath, PathBuf};
 
 use axum::extract::{Path, State};
+use identify::fit::Estimate;
 use identify::fit::diagnostics::diagnose;
+use identify::fit::motor_fit::{MotorFit, MotorFitOptions, NotIdentifiable, fit_motor};
 use identify::fit::propeller_fit::{OriginFit, fit_origin};
 use identify::units::{per_rad_s2_to_per_rpm2, rad_s_to_rpm, rpm_to_rad_s};
 use serde::Deserialize;
@@ -32,6 +41,9 @@ pub struct IdentifyRequest {
 struct Group {
     runs: Vec<String>,
     steps: Vec<StepResult>,
+    /// The runs' stand-driver folders (`<data>/runs/<id>/rig`), `None` for runs made before
+    /// sweeps wrote them.
+    rig_dirs: Vec<(String, Option<PathBuf>)>,
 }
 
 fn load_groups(
@@ -86,9 +98,16 @@ fn load_groups(
             .or_insert_with(|| Group {
                 runs: Vec::new(),
                 steps: Vec::new(),
+                rig_dirs: Vec::new(),
             });
+        let rig = state.storage.root().join("runs").join(id).join("rig");
+        let rig = rig
+            .join(identify::import::RUN_SUMMARY)
+            .is_file()
+            .then_some(rig);
         g.runs.push(id.clone());
         g.steps.extend(steps);
+        g.rig_dirs.push((id.clone(), rig));
     }
     Ok(groups)
 }
@@ -166,22 +185,278 @@ fn fit_group(prop: &str, g: &Group) -> Result<(Value, Value), ApiError> {
     Ok((report, params))
 }
 
+/// The motor constants of the report and the parameter file: the key (SI unit in the
+/// name) and identify's parameter name. `k_t`, `k_e`, `r_a`, `i_0` come from the steady
+/// states, `j`, `b`, `t_f`, `l_a` from the duty-step transients.
+const MOTOR_KEYS: [(&str, &str); 8] = [
+    ("k_t_nm_per_a", "k_t"),
+    ("k_e_v_s_per_rad", "k_e"),
+    ("r_a_ohm", "r_a"),
+    ("i0_a", "i_0"),
+    ("j_kg_m2", "j"),
+    ("b_nm_s_per_rad", "b"),
+    ("t_f_nm", "t_f"),
+    ("l_a_h", "l_a"),
+];
+/// The constants the motor needs in full (b0 = K_t/(J R_a) and the model of eqs. 16–20).
+const MOTOR_REQUIRED: [&str; 5] = ["k_t", "k_e", "r_a", "i_0", "j"];
+
+/// The symbol of identify's parameter `name`, as people write it.
+fn symbol(name: &str) -> &str {
+    match name {
+        "k_t" => "K_t",
+        "k_e" => "K_e",
+        "r_a" => "R_a",
+        "i_0" => "I₀",
+        "j" => "J",
+        "b" => "B",
+        "t_f" => "T_f",
+        "l_a" => "L_a",
+        "k_q" => "k_Q",
+        other => other,
+    }
+}
+
+fn estimate(e: &Estimate) -> Value {
+    json!({"value": e.value, "std_err": e.std_err, "ci95": e.ci95})
+}
+
+/// The motor part of one propeller group: its report and, when anything was identified,
+/// the `motor` object of the parameter file.
+struct MotorPart {
+    report: Value,
+    params: Option<Value>,
+}
+
+impl MotorPart {
+    /// Nothing identified, and why.
+    fn failed(status: &str, error: String, runs: Vec<String>, without: Vec<String>) -> Self {
+        let mut report = json!({"status": status, "error": error, "runs": runs,
+            "runs_without_rig_files": without, "not_identifiable": [], "notes": [],
+            "dynamic": null, "k_t_source": null, "kv_rpm_per_v": null});
+        for (key, _) in MOTOR_KEYS {
+            report[key] = Value::Null;
+        }
+        Self {
+            report,
+            params: None,
+        }
+    }
+}
+
+/// The estimate of identify's parameter `name` in `fit` (steady state, else the step fit).
+fn motor_estimate(fit: &MotorFit, name: &str) -> Option<Estimate> {
+    let steady = match name {
+        "k_t" => fit.k_t,
+        "k_e" => fit.k_e,
+        "r_a" => fit.r_a,
+        "i_0" => fit.i_0,
+        _ => None,
+    };
+    steady.or_else(|| fit.dynamic.as_ref()?.get(name))
+}
+
+/// Identifies the motor from the rig folders of one propeller's runs (all of them pooled
+/// into one data set). Blocking (file reads and the step fit). `root` (the data
+/// directory) is shown as `<data>` in the messages.
+fn identify_motor(dirs: &[(String, Option<PathBuf>)], root: &FsPath) -> MotorPart {
+    let root = root.display().to_string();
+    let scrub = |s: &str| s.replace(&root, "<data>");
+    let without: Vec<String> = dirs
+        .iter()
+        .filter(|(_, d)| d.is_none())
+        .map(|(id, _)| id.clone())
+        .collect();
+    let mut runs = Vec::new();
+    let mut errors = Vec::new();
+    let mut pooled: Option<identify::dataset::Dataset> = None;
+    for (id, dir) in dirs {
+        let Some(dir) = dir else { continue };
+        match identify::import::load(dir, &identify::import::ImportOptions::default()) {
+            Ok(ds) => {
+                runs.push(id.clone());
+                match pooled.as_mut() {
+                    None => pooled = Some(ds),
+                    Some(p) => {
+                        p.points.extend(ds.points);
+                        p.steps.extend(ds.steps);
+                        p.meta.notes.extend(ds.meta.notes);
+                    }
+                }
+            }
+            Err(e) => errors.push(format!("run {id}: {}", scrub(&e.to_string()))),
+        }
+    }
+    let Some(ds) = pooled else {
+        let error = if errors.is_empty() {
+            format!(
+                "no rig files: the runs ({}) were made before sweeps wrote stand-driver's run files (rig/raw.csv, rig/summary.csv); the motor needs the motor voltage and current they hold: run a new sweep",
+                without.join(", ")
+            )
+        } else {
+            format!("the rig files could not be imported: {}", errors.join("; "))
+        };
+        let status = if errors.is_empty() {
+            "no_rig_files"
+        } else {
+            "failed"
+        };
+        return MotorPart::failed(status, error, runs, without);
+    };
+    let fit = fit_motor(&ds, &MotorFitOptions::for_dataset(&ds));
+    // The importer says why a run's raw samples gave no duty steps; that, not "no time
+    // series", is why J, B and T_f are missing.
+    let transient_whys: Vec<String> = ds
+        .meta
+        .notes
+        .iter()
+        .filter_map(|n| {
+            n.split_once(" not identifiable from the sweep: ")
+                .map(|(_, why)| why.to_owned())
+                .or_else(|| {
+                    n.contains("duty-step transients not read")
+                        .then(|| n.clone())
+                })
+        })
+        .collect();
+    let not_identifiable: Vec<NotIdentifiable> = fit
+        .not_identifiable
+        .iter()
+        .map(|n| {
+            let mut n = n.clone();
+            if ds.steps.is_empty()
+                && !transient_whys.is_empty()
+                && ["j", "b", "t_f"].contains(&n.parameter.as_str())
+            {
+                n.reason = transient_whys.join("; ");
+            }
+            n.reason = scrub(&n.reason);
+            n
+        })
+        .collect();
+    let mut notes: Vec<String> = ds
+        .meta
+        .notes
+        .iter()
+        .chain(&fit.notes)
+        .chain(&errors)
+        .map(|n| scrub(n))
+        .collect();
+    let mut values: BTreeMap<&str, Estimate> = MOTOR_KEYS
+        .iter()
+        .filter_map(|(_, name)| Some((*name, motor_estimate(&fit, name)?)))
+        .collect();
+    // Without torque and motor current together, K_t is the model's K_e (paper eq. 19),
+    // which is also what the step fit assumed.
+    let k_t_source = match (values.get("k_t"), values.get("k_e").copied()) {
+        (Some(_), _) => Some("torque fit: Q = K_t (I − I₀)"),
+        (None, Some(k_e)) => {
+            values.insert("k_t", k_e);
+            notes.push("K_t taken equal to K_e (paper eq. 19): no torque with motor current to fit Q = K_t (I − I₀)".to_owned());
+            Some("K_e (paper eq. 19)")
+        }
+        (None, None) => None,
+    };
+    let refused: Vec<Value> = not_identifiable
+        .iter()
+        .map(|n| json!({"parameter": n.parameter, "symbol": symbol(&n.parameter), "reason": n.reason}))
+        .collect();
+    let identified = MOTOR_REQUIRED
+        .iter()
+        .filter(|p| values.contains_key(*p))
+        .count();
+    let (status, error) = match identified {
+        n if n == MOTOR_REQUIRED.len() => ("identified", Value::Null),
+        0 => (
+            "failed",
+            json!(format!(
+                "no motor constant could be identified: {}",
+                not_identifiable
+                    .iter()
+                    .map(|n| format!("{}: {}", symbol(&n.parameter), n.reason))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            )),
+        ),
+        _ => ("partial", Value::Null),
+    };
+    let mut report = json!({
+        "status": status,
+        "error": error,
+        "runs": runs,
+        "runs_without_rig_files": without,
+        "k_t_source": k_t_source,
+        "kv_rpm_per_v": fit.kv_rpm_per_v.as_ref().map(estimate),
+        "not_identifiable": refused,
+        "dynamic": fit.dynamic.as_ref().map(|d| json!({
+            "sample_period_s": d.sample_period_s,
+            "mechanical_time_constant_s": d.mechanical_time_constant_s,
+            "rmse_speed_rad_s": d.rmse_speed_rad_s,
+            "iterations": d.iterations,
+            "steps": ds.steps.len(),
+        })),
+        "notes": notes,
+    });
+    let mut params = serde_json::Map::new();
+    for (key, name) in MOTOR_KEYS {
+        let v = values.get(name).map(estimate);
+        report[key] = v.clone().unwrap_or(Value::Null);
+        if let Some(v) = v {
+            params.insert(key.to_owned(), v);
+        }
+    }
+    let params = (!params.is_empty()).then(|| {
+        params.insert(
+            "not_identifiable".into(),
+            report["not_identifiable"].clone(),
+        );
+        params.insert("runs".into(), json!(report["runs"]));
+        Value::Object(params)
+    });
+    MotorPart { report, params }
+}
+
 /// `POST /api/identify`.
 pub async fn identify(
     State(state): State<AppState>,
     ApiJson(req): ApiJson<IdentifyRequest>,
 ) -> Result<ApiJson<Value>, ApiError> {
     let groups = load_groups(&state, &req)?;
+    let mut fits = Vec::with_capacity(groups.len());
+    for (prop, g) in &groups {
+        fits.push(fit_group(prop, g)?);
+    }
+    // File reads and the step fit block: off the runtime's threads.
+    let dirs: Vec<Vec<(String, Option<PathBuf>)>> =
+        groups.values().map(|g| g.rig_dirs.clone()).collect();
+    let root = state.storage.root().to_owned();
+    let motors = tokio::task::spawn_blocking(move || {
+        dirs.iter()
+            .map(|d| identify_motor(d, &root))
+            .collect::<Vec<_>>()
+    })
+    .await
+    .unwrap_or_else(|e| {
+        // A fit that panicked is a failed motor fit, not a failed request.
+        let error = format!("the motor fit stopped unexpectedly: {e}");
+        groups
+            .values()
+            .map(|_| MotorPart::failed("failed", error.clone(), Vec::new(), Vec::new()))
+            .collect()
+    });
     let mut props = serde_json::Map::new();
     let mut params = serde_json::Map::new();
-    for (prop, g) in &groups {
-        let (report, p) = fit_group(prop, g)?;
+    for ((prop, (mut report, mut p)), motor) in groups.keys().zip(fits).zip(motors) {
+        report["motor"] = motor.report;
+        if let Some(m) = motor.params {
+            p["motor"] = m;
+        }
         props.insert(prop.clone(), report);
         params.insert(prop.clone(), p);
     }
     let id = crate::jobs::new_id(crate::jobs::JobKind::Sweep).replacen("sweep", "params", 1);
     let file = json!({"id": id, "created": rfc3339_now(), "propellers": params,
-        "rig": state.info.label});
+        "rig": state.info().label});
     state
         .storage
         .save_params(&id, &file)

@@ -29,6 +29,7 @@ pub fn app(state: AppState) -> Router {
         .route("/rig/tare", post(rig::tare))
         .route("/rig/clear", post(rig::clear))
         .route("/rig/duty", post(rig::duty))
+        .route("/rig/mount", post(rig::mount))
         .route("/stream", get(stream::stream))
         .route("/jobs", get(rig_jobs::active))
         .route("/sweeps", post(rig_jobs::create_sweep))
@@ -37,6 +38,7 @@ pub fn app(state: AppState) -> Router {
             get(rig_jobs::get_sweep).delete(rig_jobs::cancel_sweep),
         )
         .route("/speed-tests", post(rig_jobs::create_speed_test))
+        .route("/speed-tests/defaults", get(rig_jobs::speed_test_defaults))
         .route(
             "/speed-tests/{id}",
             get(rig_jobs::get_speed_test).delete(rig_jobs::cancel_speed_test),
@@ -48,7 +50,8 @@ pub fn app(state: AppState) -> Router {
         )
         .route("/runs", get(runs::list))
         .route("/runs/{id}", get(runs::get).delete(runs::delete))
-        .route("/runs/{id}/files/{name}", get(runs::file))
+        // `{*name}`: the rig files of a sweep are in a folder (`rig/raw.csv`).
+        .route("/runs/{id}/files/{*name}", get(runs::file))
         .route("/identify", post(identify::identify))
         .route("/params/{id}", get(identify::params))
         .fallback(api_not_found);
@@ -74,7 +77,7 @@ async fn api_not_found(uri: axum::http::Uri) -> ApiError {
 }
 
 async fn health(state: axum::extract::State<AppState>) -> ApiJson<Value> {
-    ApiJson(json!({"status": "ok", "version": state.version, "rig": state.info.label}))
+    ApiJson(json!({"status": "ok", "version": state.version, "rig": state.info().label}))
 }
 
 async fn openapi() -> ApiJson<Value> {

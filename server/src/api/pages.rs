@@ -10,7 +10,7 @@ use crate::error::ApiError;
 fn render(state: &AppState, name: &str) -> Response {
     let ctx = web::PageContext {
         version: state.version.to_owned(),
-        rig_label: state.info.label.clone(),
+        rig_label: state.info().label.clone(),
     };
     match web::render_page(name, &ctx) {
         Some(Ok(html)) => Html(html).into_response(),

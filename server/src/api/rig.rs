@@ -44,7 +44,8 @@ pub fn status_json(state: &AppState, session: &str) -> Value {
         "job": st.job,
         "link_ok": st.link_ok,
         "rig": st.label,
-        "prop": state.info.prop,
+        "prop": state.info().prop,
+        "virtual": state.info().is_virtual,
         "session": session,
     })
 }
@@ -138,5 +139,37 @@ pub async fn duty(
         )));
     }
     state.rig.set_duty(&s.0, req.duty).await.map_err(refusal)?;
+    Ok(ApiJson(status_json(&state, &s.0)))
+}
+
+/// `POST /api/rig/mount` body.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MountRequest {
+    /// Propeller preset (`15x8`, `21x10`), mounted with its motor on the virtual rig.
+    pub prop: String,
+}
+
+/// A mount failure as an HTTP error.
+pub fn mount_error(e: crate::MountError) -> ApiError {
+    match e {
+        crate::MountError::Hardware => ApiError::conflict("hardware_rig", e.to_string()),
+        crate::MountError::UnknownProp(_) => ApiError::bad_request(e.to_string()),
+        crate::MountError::Rig(_) => ApiError::unavailable(e.to_string()),
+        crate::MountError::Refused(r) => refusal(r),
+    }
+}
+
+/// `POST /api/rig/mount`: swaps the virtual rig's bench for another preset (idle motor, no
+/// job running, this session in control or nobody).
+pub async fn mount(
+    State(state): State<AppState>,
+    Extension(s): Extension<Session>,
+    ApiJson(req): ApiJson<MountRequest>,
+) -> Result<ApiJson<Value>, ApiError> {
+    state
+        .mount_virtual(&s.0, &req.prop)
+        .await
+        .map_err(mount_error)?;
     Ok(ApiJson(status_json(&state, &s.0)))
 }

@@ -14,9 +14,12 @@ use crate::error::{ApiError, ApiJson};
 use crate::jobs::{JobCtl, JobKind, JobStatus};
 use crate::rig::ProgramEnd;
 use crate::security::Session;
-use crate::speed_test::{SpeedTestProgram, SpeedTestRequest};
+use crate::speed_test::{DefaultB0, SpeedTestProgram, SpeedTestRequest, default_b0};
 use crate::storage::{RunMeta, rfc3339_now};
-use crate::sweep::{StepResult, SweepProgram, SweepRecord, SweepRequest, steps_csv};
+use crate::sweep::{
+    RIG_FILES, RunWriterResult, StepResult, SweepProgram, SweepRecord, SweepRequest,
+    spawn_run_writer, steps_csv,
+};
 
 /// `GET /api/jobs`: the jobs of this process that have not ended.
 pub async fn active(State(state): State<AppState>) -> ApiJson<Value> {
@@ -109,7 +112,10 @@ pub async fn create_sweep(
     ApiJson(req): ApiJson<SweepRequest>,
 ) -> Result<impl IntoResponse, ApiError> {
     crate::sweep::validate(&req.plan.0).map_err(ApiError::bad_request)?;
-    let prop = req.prop.clone().unwrap_or_else(|| state.info.prop.clone());
+    let prop = req
+        .prop
+        .clone()
+        .unwrap_or_else(|| state.info().prop.clone());
     if !identify::propeller::Propeller::PRESET_NAMES.contains(&prop.as_str())
         && (prop.is_empty() || prop.len() > 40)
     {
@@ -117,11 +123,12 @@ pub async fn create_sweep(
             "prop: `{prop}` is not a propeller name (e.g. 15x8)"
         )));
     }
-    if state.info.is_virtual && prop != state.info.prop {
-        return Err(ApiError::bad_request(format!(
-            "prop: the virtual rig has a {} mounted (start the server with --prop {prop})",
-            state.info.prop
-        )));
+    if state.info().is_virtual {
+        // The virtual rig mounts the preset asked for (refused while a job runs).
+        state
+            .mount_virtual(&s.0, &prop)
+            .await
+            .map_err(super::rig::mount_error)?;
     }
     may_start(&state, &s.0)?;
     let ctl = state.jobs.create(JobKind::Sweep);
@@ -129,7 +136,7 @@ pub async fn create_sweep(
     let st = state.clone();
     tokio::spawn(async move {
         let _turn = st.rig_queue.clone().lock_owned().await;
-        let (program, done) = match SweepProgram::new(req.plan.0.clone(), ctl.clone()) {
+        let (mut program, done) = match SweepProgram::new(req.plan.0.clone(), ctl.clone()) {
             Ok(p) => p,
             Err(e) => {
                 ctl.finish(JobStatus::Failed, &format!("could not start: {e}"), None);
@@ -137,6 +144,20 @@ pub async fn create_sweep(
             }
         };
         let started = std::time::SystemTime::now();
+        // stand-driver's run files, in a folder of their own beside the server's `run.json`
+        // (`thrustlab identify <data>/runs/<id>/rig` imports them), written as the sweep goes
+        // by a thread fed through a channel: the rig owner's loop never waits on the disk,
+        // and a crash leaves what was measured.
+        let run_dir = st.storage.root().join("runs").join(ctl.id());
+        let rig_files = rig_run_meta(&st, &prop, &req.plan.0, started).map(|meta| {
+            let writer = spawn_run_writer(run_dir.join("rig"), meta.clone()).map(|(tx, done)| {
+                program.stream_run_files(tx);
+                done
+            });
+            (writer, meta)
+        });
+        // A program that does not start is dropped with its sender: the writer then ends
+        // without having created anything.
         if !start_on_rig(&st, &ctl, &s.0, Box::new(program)).await {
             return;
         }
@@ -146,15 +167,11 @@ pub async fn create_sweep(
         ));
         let (status, mut message) = end_status(&end);
         let steps = record.steps.clone();
-        if let Some(meta) = rig_run_meta(&st, &prop, &req.plan.0, &end, started) {
-            // stand-driver's run files, in a folder of their own beside the server's
-            // `run.json`: `thrustlab identify <data>/runs/<id>/rig` imports them.
-            let dir = st.storage.root().join("runs").join(ctl.id()).join("rig");
-            let written = tokio::task::spawn_blocking(move || record.write_run_files(&dir, &meta))
-                .await
-                .map_err(|e| e.to_string())
-                .and_then(|r| r.map_err(|e| e.to_string()));
-            if let Err(e) = written {
+        let mut files = vec!["steps.csv".to_owned(), "run.json".to_owned()];
+        if let Some((writer, meta)) = rig_files {
+            let (written, error) = finish_rig_files(run_dir, writer, meta, &end).await;
+            files.extend(written);
+            if let Some(e) = error {
                 message.push_str(&format!("; the run files could not be written: {e}"));
             }
         }
@@ -169,7 +186,7 @@ pub async fn create_sweep(
                 .unwrap_or_else(|| format!("{prop} sweep, {} steps", steps.len())),
             prop: Some(prop),
             status: status.as_str().into(),
-            files: vec!["steps.csv".into(), "run.json".into()],
+            files,
         };
         let files = vec![("steps.csv".to_owned(), steps_csv(&steps))];
         persist(&st, &ctl, meta, result, files, status, &message);
@@ -177,23 +194,50 @@ pub async fn create_sweep(
     Ok(resp)
 }
 
-/// stand-driver's `run.json` of a sweep of `prop` (a preset: its dimensions and motor are
-/// known), or `None` for a propeller that is not a preset.
-fn rig_run_meta(
-    st: &AppState,
-    prop: &str,
-    plan: &stand_driver::sweep::SweepPlan,
+/// Waits for the run-file writer of a sweep that ended with `end`, rewrites its `run.json`
+/// with the outcome, end time and counts, and returns the [`RIG_FILES`] in `run_dir` (also
+/// after an error, which comes second).
+async fn finish_rig_files(
+    run_dir: std::path::PathBuf,
+    writer: std::io::Result<tokio::sync::oneshot::Receiver<RunWriterResult>>,
+    meta: stand_driver::runfile::RunMeta,
     end: &ProgramEnd,
-    started: std::time::SystemTime,
-) -> Option<stand_driver::runfile::RunMeta> {
-    use stand_driver::runfile::{AirMeta, EscMeta, MotorMeta, OutcomeMeta, PropellerMeta};
-    let p = identify::propeller::Propeller::preset(prop)?;
-    let motor = match prop {
-        "21x10" => "u8-kv100",
-        _ => "at4125-540kv",
+) -> (Vec<String>, Option<String>) {
+    let meta = stand_driver::runfile::RunMeta {
+        finished: Some(stand_driver::runfile::rfc3339_utc(
+            std::time::SystemTime::now(),
+        )),
+        outcome: rig_outcome(end),
+        ..meta
     };
-    let pole_pairs = identify::motor::MotorParams::preset(motor).map(|m| m.pole_pairs);
-    let outcome = match end {
+    let streamed = match writer {
+        Ok(done) => done
+            .await
+            .map_err(|_| "the run-file writer stopped".to_owned()),
+        Err(e) => Err(format!("the run-file writer did not start: {e}")),
+    };
+    tokio::task::spawn_blocking(move || {
+        let error = match streamed {
+            Ok(Ok(Some(run))) => run.finish(&meta).err().map(|e| e.to_string()),
+            Ok(Ok(None)) => None,
+            Ok(Err(e)) => Some(e.to_string()),
+            Err(e) => Some(e),
+        };
+        let files = RIG_FILES
+            .iter()
+            .filter(|f| run_dir.join(f).is_file())
+            .map(|f| (*f).to_owned())
+            .collect();
+        (files, error)
+    })
+    .await
+    .unwrap_or_else(|e| (Vec::new(), Some(e.to_string())))
+}
+
+/// How a sweep that ended with `end` is recorded in its rig `run.json`.
+fn rig_outcome(end: &ProgramEnd) -> stand_driver::runfile::OutcomeMeta {
+    use stand_driver::runfile::OutcomeMeta;
+    match end {
         ProgramEnd::Completed => OutcomeMeta::Completed,
         ProgramEnd::Cancelled => OutcomeMeta::Aborted {
             why: "cancelled".into(),
@@ -204,16 +248,31 @@ fn rig_run_meta(
         other => OutcomeMeta::Aborted {
             why: end_status(other).1,
         },
+    }
+}
+
+/// stand-driver's `run.json` of a sweep of `prop` (a preset: its dimensions and motor are
+/// known) as it starts (outcome `running`), or `None` for a propeller that is not a preset.
+fn rig_run_meta(
+    st: &AppState,
+    prop: &str,
+    plan: &stand_driver::sweep::SweepPlan,
+    started: std::time::SystemTime,
+) -> Option<stand_driver::runfile::RunMeta> {
+    use stand_driver::runfile::{AirMeta, EscMeta, MotorMeta, OutcomeMeta, PropellerMeta};
+    let p = identify::propeller::Propeller::preset(prop)?;
+    let motor = match prop {
+        "21x10" => "u8-kv100",
+        _ => "at4125-540kv",
     };
+    let pole_pairs = identify::motor::MotorParams::preset(motor).map(|m| m.pole_pairs);
     Some(stand_driver::runfile::RunMeta {
         format_version: 1,
         software_version: st.version.to_owned(),
         started: stand_driver::runfile::rfc3339_utc(started),
-        finished: Some(stand_driver::runfile::rfc3339_utc(
-            std::time::SystemTime::now(),
-        )),
-        rig: st.info.label.clone(),
-        esc: st.info.label.clone(),
+        finished: None,
+        rig: st.info().label.clone(),
+        esc: st.info().label.clone(),
         propeller: PropellerMeta {
             name: prop.to_owned(),
             diameter_m: p.diameter_m,
@@ -233,7 +292,7 @@ fn rig_run_meta(
         seed: None,
         steps_completed: 0,
         samples: 0,
-        outcome,
+        outcome: OutcomeMeta::Running,
     })
 }
 
@@ -305,27 +364,26 @@ pub async fn create_speed_test(
     Extension(s): Extension<Session>,
     ApiJson(req): ApiJson<SpeedTestRequest>,
 ) -> Result<impl IntoResponse, ApiError> {
-    req.validate(state.info.max_rpm)
-        .map_err(ApiError::bad_request)?;
+    let info = state.info();
+    req.validate(info.max_rpm).map_err(ApiError::bad_request)?;
     may_start(&state, &s.0)?;
-    let rate = req.rate_hz.unwrap_or(state.info.loop_rate_hz);
+    let rate = req.rate_hz.unwrap_or(info.loop_rate_hz);
+    let b0 = speed_test_b0(&state);
     let controller = req
-        .controller(rate, state.info.b0, state.info.supply_v)
+        .controller(rate, b0.b0, info.supply_v)
         .map_err(ApiError::bad_request)?;
     let ctl = state.jobs.create(JobKind::SpeedTest);
     let resp = accepted(&ctl);
     let st = state.clone();
     tokio::spawn(async move {
         let _turn = st.rig_queue.clone().lock_owned().await;
-        let b0 = st.info.b0;
         let (program, done) = SpeedTestProgram::new(
             &req,
             controller,
             rate,
-            st.info.supply_v,
-            st.info
-                .motor_ke_ra
-                .map(|(k_e, r_a)| (k_e, r_a, st.info.loop_current_limit_a)),
+            info.supply_v,
+            info.motor_ke_ra
+                .map(|(k_e, r_a)| (k_e, r_a, info.loop_current_limit_a)),
             ctl.clone(),
         );
         if !start_on_rig(&st, &ctl, &s.0, Box::new(program)).await {
@@ -336,7 +394,7 @@ pub async fn create_speed_test(
             ProgramEnd::Stopped("the rig service stopped".into()),
         ));
         let (status, message) = end_status(&end);
-        let mut result = crate::speed_test::result_json(&req, &rec, rate, b0);
+        let mut result = crate::speed_test::result_json(&req, &rec, rate, &b0);
         if let Some(o) = result.as_object_mut() {
             o.insert("run_id".into(), json!(ctl.id()));
             o.insert("outcome".into(), json!(message));
@@ -351,7 +409,7 @@ pub async fn create_speed_test(
                     req.controller, req.step.from_rpm, req.step.to_rpm
                 )
             }),
-            prop: Some(st.info.prop.clone()),
+            prop: Some(info.prop.clone()),
             status: status.as_str().into(),
             files: vec!["series.csv".into(), "run.json".into()],
         };
@@ -359,6 +417,24 @@ pub async fn create_speed_test(
         persist(&st, &ctl, meta, result, files, status, &message);
     });
     Ok(resp)
+}
+
+/// The default ADRC `b0` now: from the current identified parameters when they have the
+/// motor's K_t, R_a and J, else the rig's.
+fn speed_test_b0(state: &AppState) -> DefaultB0 {
+    let info = state.info();
+    default_b0(state.current_params().as_ref(), &info.prop, info.b0)
+}
+
+/// `GET /api/speed-tests/defaults`: what a speed test uses for what the request leaves out.
+pub async fn speed_test_defaults(State(state): State<AppState>) -> ApiJson<Value> {
+    let b0 = speed_test_b0(&state);
+    let info = state.info();
+    ApiJson(
+        json!({"b0": b0.b0, "b0_source": b0.source, "b0_params_id": b0.params_id,
+        "b0_note": b0.note, "rate_hz": info.loop_rate_hz,
+        "supply_v": info.supply_v, "max_rpm": info.max_rpm}),
+    )
 }
 
 /// `GET /api/speed-tests/{id}`.

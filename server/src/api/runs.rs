@@ -18,7 +18,8 @@ pub async fn list(State(state): State<AppState>) -> Result<ApiJson<Value>, ApiEr
     Ok(ApiJson(json!(runs)))
 }
 
-/// `GET /api/runs/{id}`: metadata and result.
+/// `GET /api/runs/{id}`: metadata, result and the download URLs of its files (a sweep's
+/// rig files are named `rig/raw.csv`, `rig/summary.csv` and `rig/run.json`).
 pub async fn get(
     State(state): State<AppState>,
     Path(id): Path<String>,
@@ -41,7 +42,8 @@ pub async fn get(
     }
 }
 
-/// `GET /api/runs/{id}/files/{name}`: a download.
+/// `GET /api/runs/{id}/files/{*name}`: a download. Only a file the run lists is served, so
+/// no name (`..`, absolute, backslashes, percent-encoded) leads out of the run's folder.
 pub async fn file(
     State(state): State<AppState>,
     Path((id, name)): Path<(String, String)>,
@@ -56,7 +58,8 @@ pub async fn file(
     } else {
         "application/json"
     };
-    let disposition = format!("attachment; filename=\"{id}-{name}\"");
+    // `rig/raw.csv` → `<id>-rig-raw.csv` (a file name has no folders).
+    let disposition = format!("attachment; filename=\"{id}-{}\"", name.replace('/', "-"));
     Ok((
         [
             (header::CONTENT_TYPE, ctype.to_owned()),

@@ -2,11 +2,13 @@
 //! PID, scenarios `case1`, `case2`, `flight-test`), optionally with a Monte Carlo study. Runs
 //! on a blocking worker, one simulation job at a time; results are stored as runs.
 
+use std::ops::ControlFlow;
+
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use axum::response::IntoResponse;
 use control::altitude::{ControllerKind, LoopConfig};
-use control::monte_carlo::{MonteCarloSpec, run_monte_carlo};
+use control::monte_carlo::{MonteCarloError, MonteCarloSpec, run_monte_carlo_until};
 use control::plant::VehicleParams;
 use control::scenario::{RunResult, RunSetup, Scenario, simulate};
 use serde::Deserialize;
@@ -219,22 +221,31 @@ fn compute(
         None => Value::Null,
         Some(m) => {
             let base = kinds.len() as f64;
+            // Checked after every simulation: a cancel stops the study within one
+            // simulation per core (≈ 30 ms for case1, under a second for flight-test).
             let progress = |done: usize, total: usize| {
+                if ctl.is_cancelled() {
+                    return ControlFlow::Break(());
+                }
                 let f = done as f64 / total.max(1) as f64;
                 ctl.progress(
                     (base + 4.0 * f) / steps,
                     &format!("Monte Carlo {done}/{total}"),
                 );
+                ControlFlow::Continue(())
             };
             let spec = MonteCarloSpec::paper(m.runs, m.seed);
-            let res = run_monte_carlo(
+            let res = match run_monte_carlo_until(
                 scenario,
                 &spec,
                 &kinds,
                 design.as_ref().map(|d| &d.0),
                 &progress,
-            )
-            .map_err(|e| e.to_string())?;
+            ) {
+                Ok(r) => r,
+                Err(MonteCarloError::Cancelled { .. }) => return Ok(None),
+                Err(e) => return Err(e.to_string()),
+            };
             if ctl.is_cancelled() {
                 return Ok(None);
             }

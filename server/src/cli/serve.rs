@@ -142,7 +142,7 @@ async fn serve(args: Args, data: PathBuf) -> anyhow::Result<()> {
         AppState::new(rig, info, storage, security.clone())
     };
     let rig = state.rig.clone();
-    let label = state.info.label.clone();
+    let label = state.info().label.clone();
     let app = thrustlab::app(state);
     match &security.token {
         Some(t) => println!("thrustlab: serving on http://{bound}/?token={t}"),

@@ -69,7 +69,7 @@ fn telemetry(s: &Sample) -> Telemetry {
         torque_nm: Some(s.torque_nm),
         temperature_c: Some(s.temperature_c),
         vibration_m_s2: None,
-        esc_fault: None,
+        esc_fault: Some(s.esc_fault_code),
     }
 }
 
@@ -78,7 +78,8 @@ fn telemetry(s: &Sample) -> Telemetry {
 pub struct Cutoff {
     /// Why: `estop`, `link_lost`, `panic`, `shutdown`, or `<quantity>_limit` for a limit
     /// (`input_current_a_limit`, `voltage_v_limit`, `speed_rpm_limit`, `thrust_n_limit`,
-    /// `torque_nm_limit`, `temperature_c_limit`).
+    /// `torque_nm_limit`, `temperature_c_limit`), or `esc_fault` with the firmware's fault
+    /// code as the value.
     pub reason: String,
     /// The value that broke the limit (0 for an estop).
     pub value: f64,
@@ -132,6 +133,7 @@ mod tests {
             input_current_a: 5.0,
             voltage_v: 22.0,
             temperature_c: 30.0,
+            esc_fault_code: 0,
         }
     }
 
@@ -191,6 +193,17 @@ mod tests {
         // The owner latches, not the check: it answers afresh every time.
         assert_eq!(l.check(0.2, &s, false), None);
         assert!(l.check(0.3, &s, true).is_some());
+    }
+
+    #[test]
+    fn an_esc_fault_trips_with_its_code() {
+        let s = Sample {
+            esc_fault_code: 2, // FAULT_CODE_UNDER_VOLTAGE
+            ..sample()
+        };
+        let c = check(&s, false).expect("cutoff");
+        assert_eq!((c.reason.as_str(), c.value), ("esc_fault", 2.0));
+        assert_eq!(check(&sample(), true), None);
     }
 
     #[test]

@@ -1,10 +1,12 @@
 //! The rig service: one owner task holds the stand and serialises every access to it.
 //!
 //! The owner runs a fixed-rate cycle (50 Hz idle, or the rate the running [`Program`] asks
-//! for): each cycle commands a duty and reads one [`Sample`] from the [`Stand`], checks
-//! stand-driver's [`Limits`] (through [`LimitCheck`]), lets the running program (a sweep
-//! or a speed test) choose the next duty, and publishes [`Telemetry`] on a broadcast
-//! channel at 50 Hz. Everything else (arming, estop, taring, starting and cancelling
+//! for): each cycle reads one [`Sample`] from the [`Stand`], checks stand-driver's
+//! [`Limits`] (through [`LimitCheck`]), lets the running program (a sweep or a speed test)
+//! choose the next duty, commands it at once, and publishes [`Telemetry`] on a broadcast
+//! channel at 50 Hz. The cycle is pipelined: the command carries the request for the next
+//! sample, whose answer crosses the wire while the owner waits for the next tick, so that a
+//! 115200-baud VESC UART (≈ 3.4 ms of bytes per cycle) sustains 250 Hz. Everything else (arming, estop, taring, starting and cancelling
 //! programs) reaches it as a [`Command`] over an mpsc channel, answered on a oneshot.
 //!
 //! Safety: every way out (disarm, estop, a limit, the link failing, a program finishing or
@@ -51,6 +53,9 @@ pub struct Sample {
     pub voltage_v: f64,
     /// Motor (or ESC) temperature, °C.
     pub temperature_c: f64,
+    /// The ESC's fault code (firmware `mc_fault_code`; 0 = none, and for a stand without
+    /// an ESC link).
+    pub esc_fault_code: u8,
 }
 
 /// A failure talking to the stand.
@@ -61,11 +66,19 @@ pub enum RigError {
     Link(String),
 }
 
-/// The stand as the rig owner sees it: command a duty and read a sample, tare the load cell.
+/// The stand as the rig owner sees it: read a sample, command a duty, tare the load cell.
+///
+/// The owner calls [`sample`](Stand::sample) then [`command`](Stand::command) once per
+/// cycle. A pipelined stand (a VESC) sends the request for the next sample with the
+/// command and answers `sample` from that request's reply, waiting for it only if it is
+/// still on the wire.
 pub trait Stand: Send {
-    /// Commands `duty` (0..1) and reads one sample (for a VESC: SET_DUTY then
-    /// GET_VALUES_SELECTIVE, plus the load cell).
-    fn cycle(&mut self, duty: f64) -> BoxFuture<'_, Result<Sample, RigError>>;
+    /// The newest sample (for a VESC: the GET_VALUES_SELECTIVE reply to the last command's
+    /// request, or a fresh request when none is in flight; plus the load cell).
+    fn sample(&mut self) -> BoxFuture<'_, Result<Sample, RigError>>;
+    /// Commands `duty` (0..1) without waiting for an answer (for a VESC: SET_DUTY and the
+    /// request for the next sample, in one write).
+    fn command(&mut self, duty: f64) -> BoxFuture<'_, Result<(), RigError>>;
     /// Zeroes the load cell at the present reading.
     fn tare(&mut self) -> BoxFuture<'_, Result<(), RigError>>;
     /// `virtual` or the address of the hardware.
@@ -162,7 +175,7 @@ pub enum Refusal {
     #[error("a job is running on the rig ({0}); cancel it or wait")]
     ProgramRunning(String),
     /// Taring needs the motor at rest.
-    #[error("the motor is driven; set the duty to zero before taring")]
+    #[error("the motor is driven; set the duty to zero first")]
     MotorRunning,
     /// The stand does not answer.
     #[error("{0}")]
@@ -183,6 +196,7 @@ enum Command {
     Clear(String, Reply),
     SetDuty(String, f64, Reply),
     Start(String, String, Box<dyn Program>, Reply),
+    Mount(String, Box<dyn Stand>, Limits, Reply),
     Cancel(String, oneshot::Sender<bool>),
     SessionGone(String),
     Shutdown(oneshot::Sender<()>),
@@ -299,6 +313,19 @@ impl RigHandle {
     pub async fn set_duty(&self, session: &str, duty: f64) -> Result<(), Refusal> {
         self.ask(|r| Command::SetDuty(session.to_owned(), duty, r))
             .await
+    }
+
+    /// Replaces the stand and its limits (the virtual rig's bench swapped for another
+    /// preset), for `session`, with the motor at rest and no program running. The arm state
+    /// is kept: the new stand starts at rest and is driven only by this session's commands.
+    pub async fn mount(
+        &self,
+        session: &str,
+        stand: Box<dyn Stand>,
+        limits: Limits,
+    ) -> Result<(), Refusal> {
+        let s = session.to_owned();
+        self.ask(|r| Command::Mount(s, stand, limits, r)).await
     }
 
     /// Starts `program` for job `job`; needs the rig armed by `session` and idle.
@@ -527,6 +554,26 @@ impl Owner {
                 self.publish_status(); // before the answer: the caller then sees its effect
                 let _ = reply.send(r);
             }
+            Command::Mount(session, stand, limits, reply) => {
+                let mut r = self.control(&session);
+                if let (Ok(()), Some(p)) = (&r, &self.program) {
+                    r = Err(Refusal::ProgramRunning(p.job.clone()));
+                }
+                if r.is_ok() && self.duty > 0.0 {
+                    r = Err(Refusal::MotorRunning);
+                }
+                if r.is_ok() {
+                    // Zero to the old stand first; dropping it stops it (a virtual rig's
+                    // threads end).
+                    self.zero().await;
+                    self.stand = stand;
+                    self.safety = LimitCheck::new(limits);
+                    self.sample = Sample::default();
+                    self.link_failures = 0;
+                }
+                self.publish_status(); // before the answer: the caller then sees its effect
+                let _ = reply.send(r);
+            }
             Command::Cancel(job, reply) => {
                 let running = self.program.as_ref().is_some_and(|p| p.job == job);
                 if running {
@@ -556,10 +603,17 @@ impl Owner {
     /// Commands zero now (not at the next tick).
     async fn zero(&mut self) {
         self.duty = 0.0;
-        let r = AssertUnwindSafe(self.stand.cycle(0.0)).catch_unwind().await;
-        if let Ok(Ok(s)) = r {
-            self.sample = s;
-        }
+        // A failure shows in the next cycle's sample; nothing more can be done here.
+        let _ = self.send(0.0).await;
+    }
+
+    /// Commands `duty` to the stand; false if the link failed (or the stand panicked).
+    async fn send(&mut self, duty: f64) -> bool {
+        let r = AssertUnwindSafe(self.stand.command(duty))
+            .catch_unwind()
+            .await;
+        // A broken link also fails the next sample, which counts and reports it.
+        matches!(r, Ok(Ok(())))
     }
 
     async fn disarm(&mut self) {
@@ -589,14 +643,7 @@ impl Owner {
     }
 
     async fn cycle(&mut self) {
-        let duty = if self.armed && self.cutoff.is_none() {
-            self.duty
-        } else {
-            0.0
-        };
-        let r = AssertUnwindSafe(self.stand.cycle(duty))
-            .catch_unwind()
-            .await;
+        let r = AssertUnwindSafe(self.stand.sample()).catch_unwind().await;
         let now = Instant::now();
         match r {
             Ok(Ok(s)) => {
@@ -634,6 +681,16 @@ impl Owner {
                 self.link_ok = false;
                 self.latch(Cutoff::event("panic")).await;
             }
+        }
+        // The duty just chosen goes out now, with the request for the next sample (zero
+        // once anything has cut off; `latch` has already sent its own zero).
+        let duty = if self.armed && self.cutoff.is_none() {
+            self.duty
+        } else {
+            0.0
+        };
+        if !self.send(duty).await {
+            self.link_ok = false;
         }
         // 50 Hz by the clock, whatever the cycle rate (a late cycle publishes at once).
         let due = self
@@ -710,12 +767,21 @@ mod tests {
     }
 
     impl Stand for Fake {
-        fn cycle(&mut self, duty: f64) -> BoxFuture<'_, Result<Sample, RigError>> {
-            self.duties.lock().expect("lock").push(duty);
+        fn sample(&mut self) -> BoxFuture<'_, Result<Sample, RigError>> {
             let r = if self.broken.load(Ordering::SeqCst) {
                 Err(RigError::Link("cable pulled".into()))
             } else {
                 Ok(*self.sample.lock().expect("lock"))
+            };
+            Box::pin(async move { r })
+        }
+        fn command(&mut self, duty: f64) -> BoxFuture<'_, Result<(), RigError>> {
+            // The duty is recorded even on a broken link: what matters is what was sent.
+            self.duties.lock().expect("lock").push(duty);
+            let r = if self.broken.load(Ordering::SeqCst) {
+                Err(RigError::Link("cable pulled".into()))
+            } else {
+                Ok(())
             };
             Box::pin(async move { r })
         }

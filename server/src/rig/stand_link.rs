@@ -2,16 +2,25 @@
 //! rpm, streamed samples) and optionally a VESC on its own link, real hardware or the
 //! in-process [`VirtualRig`] (which speaks the very same bytes).
 //!
-//! One cycle = SET_DUTY + GET_VALUES_SELECTIVE (eRPM, v_in, motor current, temperatures) on
-//! the VESC, then the newest rig-board sample already received (the board streams on its
-//! own; the cycle never waits for it). A PWM rig gets its throttle from the board instead.
+//! One cycle is pipelined: [`Stand::command`] writes SET_DUTY and the GET_VALUES_SELECTIVE
+//! request for the next sample together, and returns; the reply crosses the wire while the
+//! owner waits for its next tick, and [`Stand::sample`] collects it (waiting only for what is
+//! still on the wire), with the newest rig-board sample already received (the board streams
+//! on its own; the cycle never waits for it). A PWM rig gets its throttle from the board
+//! instead.
+//!
+//! At 115200 baud a cycle's bytes are SET_DUTY (10) + the request (10) out and a 19-byte
+//! reply back (eRPM, motor current, fault code): ≈ 3.4 ms on the wire for a 4 ms (250 Hz)
+//! cycle. The slow quantities ride along in turn: the input voltage every
+//! [`VOLTAGE_EVERY`] cycles, the temperatures every [`TEMPERATURE_EVERY`].
 
 use std::time::{Duration, Instant};
 
+use futures::FutureExt;
 use futures::future::BoxFuture;
 use stand_driver::client::{ClientError, RigClient, Stand as Clients, VescClient};
 use stand_driver::protocol::rig::RigSample;
-use stand_driver::protocol::vesc::fields;
+use stand_driver::protocol::vesc::{Values, fields};
 use stand_driver::sim::runner::{VirtualRig, VirtualRigConfig};
 use stand_driver::sim::truth::TrueParams;
 use stand_driver::transport::Address;
@@ -20,14 +29,56 @@ use super::{RigError, Sample, Stand};
 
 /// A board that has sent nothing for this long is lost.
 const BOARD_SILENCE: Duration = Duration::from_millis(500);
-/// Fields read from the VESC each cycle: 20 reply bytes, so that SET_DUTY (10 bytes),
-/// the request (10) and the reply fit a 4 ms cycle at 115200 baud.
-const MASK: u32 = fields::ERPM | fields::V_IN | fields::AVG_MOTOR_CURRENT;
-/// Every this many cycles the temperatures are read as well (they change slowly).
-const TEMPERATURE_EVERY: u32 = 25;
+/// Fields read from the VESC every cycle: a 19-byte reply, so that SET_DUTY (10 bytes), the
+/// request (10) and the reply fit a 4 ms cycle at 115200 baud with room to spare.
+const MASK: u32 = fields::ERPM | fields::AVG_MOTOR_CURRENT | fields::FAULT;
+/// Every this many cycles the input voltage is read as well (+2 bytes).
+pub const VOLTAGE_EVERY: u32 = 5;
+/// Every this many cycles the temperatures are read as well (+4 bytes; they change slowly).
+pub const TEMPERATURE_EVERY: u32 = 25;
+
+/// The GET_VALUES_SELECTIVE mask of cycle number `cycle`: the slow fields take turns so that
+/// no cycle carries both.
+fn mask_of(cycle: u32) -> u32 {
+    let mut mask = MASK;
+    if cycle.is_multiple_of(VOLTAGE_EVERY) {
+        mask |= fields::V_IN;
+    } else if cycle % TEMPERATURE_EVERY == 1 {
+        mask |= fields::TEMP_MOTOR | fields::TEMP_FET;
+    }
+    mask
+}
 
 fn link(e: ClientError) -> RigError {
     RigError::Link(e.to_string())
+}
+
+/// The VESC readings that are not read every cycle, as last read.
+#[derive(Debug, Clone, Copy)]
+struct SlowReadings {
+    voltage_v: f64,
+    temperature_c: f64,
+}
+
+impl Default for SlowReadings {
+    fn default() -> Self {
+        Self {
+            voltage_v: f64::NAN,
+            temperature_c: f64::NAN,
+        }
+    }
+}
+
+impl SlowReadings {
+    /// Takes the slow fields a reply with `mask` carries.
+    fn take(&mut self, mask: u32, v: &Values) {
+        if mask & fields::V_IN != 0 {
+            self.voltage_v = v.v_in_v;
+        }
+        if mask & (fields::TEMP_MOTOR | fields::TEMP_FET) != 0 {
+            self.temperature_c = v.temp_motor_c.max(v.temp_fet_c);
+        }
+    }
 }
 
 /// A rig board plus optional VESC.
@@ -39,7 +90,9 @@ pub struct LinkedStand {
     board_at: Instant,
     streaming: bool,
     cycles: u32,
-    esc_temperature_c: f64,
+    /// GET_VALUES_SELECTIVE requests sent whose replies have not been collected.
+    in_flight: u32,
+    slow: SlowReadings,
     /// Keeps the in-process virtual rig running (`None` on hardware).
     virtual_rig: Option<VirtualRig>,
 }
@@ -67,7 +120,8 @@ impl LinkedStand {
             board_at: Instant::now(),
             streaming: false,
             cycles: 0,
-            esc_temperature_c: f64::NAN,
+            in_flight: 0,
+            slow: SlowReadings::default(),
             virtual_rig,
         }
     }
@@ -114,15 +168,12 @@ impl LinkedStand {
 
     /// Takes every board sample already received, keeping the newest.
     async fn drain_board(&mut self) -> Result<(), RigError> {
-        loop {
-            match tokio::time::timeout(Duration::ZERO, self.clients.rig.next_sample()).await {
-                Ok(Ok(s)) => {
-                    self.board = Some(s);
-                    self.board_at = Instant::now();
-                }
-                Ok(Err(e)) => return Err(link(e)),
-                Err(_) => break,
-            }
+        // Polled once without waiting (`next_sample` is cancel-safe). Not a zero timeout:
+        // tokio's timer would first wait for its next millisecond tick, which at 250 Hz
+        // costs a third of the cycle.
+        while let Some(r) = self.clients.rig.next_sample().now_or_never() {
+            self.board = Some(r.map_err(link)?);
+            self.board_at = Instant::now();
         }
         if self.board_at.elapsed() > BOARD_SILENCE {
             return Err(RigError::Link(format!(
@@ -134,37 +185,49 @@ impl LinkedStand {
         Ok(())
     }
 
-    async fn exchange(&mut self, duty: f64) -> Result<Sample, RigError> {
+    async fn start_stream(&mut self) -> Result<(), RigError> {
         if !self.streaming {
             self.clients.rig.start_stream().await.map_err(link)?;
             self.streaming = true;
             self.board_at = Instant::now();
         }
-        let esc_values = match self.clients.esc.as_mut() {
-            Some(e) => {
-                e.set_duty(duty).await.map_err(link)?;
-                let with_temperature = self.cycles.is_multiple_of(TEMPERATURE_EVERY);
-                let mask = if with_temperature {
-                    MASK | fields::TEMP_MOTOR | fields::TEMP_FET
-                } else {
-                    MASK
-                };
-                self.cycles = self.cycles.wrapping_add(1);
-                let (_, v) = e.get_values_selective(mask).await.map_err(link)?;
-                if with_temperature {
-                    self.esc_temperature_c = v.temp_motor_c.max(v.temp_fet_c);
-                }
-                Some(v)
-            }
-            None => {
-                self.clients
-                    .rig
-                    .throttle(1000.0 + 1000.0 * duty.clamp(0.0, 1.0))
-                    .await
-                    .map_err(link)?;
-                None
-            }
+        Ok(())
+    }
+
+    /// Collects every reply in flight (asking first when none is), keeping the newest.
+    async fn esc_values(&mut self) -> Result<Option<Values>, RigError> {
+        let Some(esc) = self.clients.esc.as_mut() else {
+            return Ok(None);
         };
+        if self.in_flight == 0 {
+            // Nothing asked yet (the first cycle, or after a lost reply): ask for everything
+            // the slow rotation would bring.
+            let mask = MASK | fields::V_IN | fields::TEMP_MOTOR | fields::TEMP_FET;
+            let (m, v) = esc.get_values_selective(mask).await.map_err(link)?;
+            self.slow.take(m, &v);
+            return Ok(Some(v));
+        }
+        let mut newest = None;
+        while self.in_flight > 0 {
+            match esc.receive_values_selective().await {
+                Ok((m, v)) => {
+                    self.in_flight -= 1;
+                    self.slow.take(m, &v);
+                    newest = Some(v);
+                }
+                Err(e) => {
+                    // A lost reply: the next command starts afresh (dropping late answers).
+                    self.in_flight = 0;
+                    return Err(link(e));
+                }
+            }
+        }
+        Ok(newest)
+    }
+
+    async fn read(&mut self) -> Result<Sample, RigError> {
+        self.start_stream().await?;
+        let esc_values = self.esc_values().await?;
         self.drain_board().await?;
         let b = self.board.unwrap_or_default();
         Ok(match esc_values {
@@ -176,8 +239,9 @@ impl LinkedStand {
                 current_a: v.avg_motor_current_a,
                 // The board's shunt is on the supply side.
                 input_current_a: b.current_a,
-                voltage_v: v.v_in_v,
-                temperature_c: self.esc_temperature_c,
+                voltage_v: self.slow.voltage_v,
+                temperature_c: self.slow.temperature_c,
+                esc_fault_code: v.fault.to_u8(),
             },
             None => Sample {
                 thrust_n: b.thrust_n,
@@ -188,14 +252,39 @@ impl LinkedStand {
                 input_current_a: b.current_a,
                 voltage_v: b.voltage_v,
                 temperature_c: b.temperature_c,
+                esc_fault_code: 0,
             },
         })
+    }
+
+    async fn send(&mut self, duty: f64) -> Result<(), RigError> {
+        match self.clients.esc.as_mut() {
+            Some(esc) => {
+                let mask = mask_of(self.cycles);
+                self.cycles = self.cycles.wrapping_add(1);
+                esc.set_duty_and_request(duty, mask, self.in_flight == 0)
+                    .await
+                    .map_err(link)?;
+                self.in_flight += 1;
+                Ok(())
+            }
+            None => self
+                .clients
+                .rig
+                .throttle(1000.0 + 1000.0 * duty.clamp(0.0, 1.0))
+                .await
+                .map_err(link),
+        }
     }
 }
 
 impl Stand for LinkedStand {
-    fn cycle(&mut self, duty: f64) -> BoxFuture<'_, Result<Sample, RigError>> {
-        Box::pin(self.exchange(duty))
+    fn sample(&mut self) -> BoxFuture<'_, Result<Sample, RigError>> {
+        Box::pin(self.read())
+    }
+
+    fn command(&mut self, duty: f64) -> BoxFuture<'_, Result<(), RigError>> {
+        Box::pin(self.send(duty))
     }
 
     fn tare(&mut self) -> BoxFuture<'_, Result<(), RigError>> {
@@ -212,5 +301,24 @@ impl Drop for LinkedStand {
         if let Some(rig) = self.virtual_rig.take() {
             rig.shutdown();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_slow_fields_take_turns_and_every_cycle_reads_speed_current_and_faults() {
+        let masks: Vec<u32> = (0..TEMPERATURE_EVERY * 2).map(mask_of).collect();
+        assert!(masks.iter().all(|m| m & MASK == MASK));
+        let count = |bit: u32| masks.iter().filter(|m| *m & bit != 0).count() as u32;
+        assert_eq!(count(fields::V_IN), 2 * TEMPERATURE_EVERY / VOLTAGE_EVERY);
+        assert_eq!(count(fields::TEMP_MOTOR), 2);
+        assert!(
+            masks
+                .iter()
+                .all(|m| m & fields::V_IN == 0 || m & fields::TEMP_MOTOR == 0)
+        );
     }
 }

@@ -22,6 +22,27 @@ pub fn state(dir: &std::path::Path) -> AppState {
     AppState::with_virtual_rig("15x8", dir, SecurityConfig::loopback(8080)).unwrap()
 }
 
+/// State on a virtual rig configured by `cfg` (paced links, ESC thresholds...), described
+/// by its true constants as edited by `edit` (a loop rate, a hardware label...),
+/// loopback:8080, data in `dir`.
+pub fn state_with_rig(
+    dir: &std::path::Path,
+    cfg: stand_driver::sim::VirtualRigConfig,
+    edit: impl FnOnce(&mut thrustlab::RigInfo),
+) -> AppState {
+    use thrustlab::rig::stand_link::LinkedStand;
+    use thrustlab::rig::{RigHandle, limits};
+    let (stand, truth) = LinkedStand::virtual_rig_with(cfg).unwrap();
+    let mut info = thrustlab::RigInfo::from_truth(&truth, "15x8");
+    edit(&mut info);
+    AppState::new(
+        RigHandle::spawn(Box::new(stand), limits::for_prop("15x8")),
+        info,
+        thrustlab::storage::Storage::open(dir).unwrap(),
+        SecurityConfig::loopback(8080),
+    )
+}
+
 /// Waits until the virtual rig has answered once (arming needs a live link).
 pub async fn ready(state: &AppState) {
     let t0 = Instant::now();

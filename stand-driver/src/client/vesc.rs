@@ -79,6 +79,45 @@ impl VescClient {
         Ok(())
     }
 
+    /// Sends `cmds` in one write (no reply awaited): the commands leave back to back, as a
+    /// pipelined control cycle wants them (SET_DUTY, then the request for the next reading).
+    pub async fn send_all(&mut self, cmds: &[Command]) -> Result<(), ClientError> {
+        self.out.clear();
+        for cmd in cmds {
+            encode_command(cmd, &mut self.out);
+        }
+        self.link.send(&self.out).await?;
+        self.stats.commands += cmds.len() as u64;
+        Ok(())
+    }
+
+    /// One pipelined control cycle's write: SET_DUTY(`duty`) and GET_VALUES_SELECTIVE(`mask`)
+    /// together, without waiting; collect the reply with [`receive_values_selective`]
+    /// (typically at the next tick, while the wire carries it back). With `fresh`, whatever
+    /// the link already holds is dropped first as the answer to an abandoned request; pass
+    /// `false` while earlier replies are still awaited.
+    ///
+    /// [`receive_values_selective`]: Self::receive_values_selective
+    pub async fn set_duty_and_request(
+        &mut self,
+        duty: f64,
+        mask: u32,
+        fresh: bool,
+    ) -> Result<(), ClientError> {
+        if fresh {
+            self.drain_stale()?;
+        }
+        self.send_all(&[Command::SetDuty(duty), Command::GetValuesSelective { mask }])
+            .await
+    }
+
+    /// Waits for the next GET_VALUES_SELECTIVE reply (of a request sent earlier) within the
+    /// reply timeout; other frames are skipped and counted.
+    pub async fn receive_values_selective(&mut self) -> Result<(u32, Values), ClientError> {
+        self.receive("GET_VALUES_SELECTIVE", pick_values_selective)
+            .await
+    }
+
     /// SET_DUTY (−1..1; armature voltage = duty × input voltage). Feeds the ESC's timeout.
     pub async fn set_duty(&mut self, duty: f64) -> Result<(), ClientError> {
         self.send(&Command::SetDuty(duty)).await
@@ -109,10 +148,7 @@ impl VescClient {
         self.request(
             &Command::GetValuesSelective { mask },
             "GET_VALUES_SELECTIVE",
-            |r| match r {
-                Reply::ValuesSelective { mask, values } => Some((mask, values)),
-                _ => None,
-            },
+            pick_values_selective,
         )
         .await
     }
@@ -152,6 +188,15 @@ impl VescClient {
         // Whatever already arrived answers an earlier, abandoned request: stale.
         self.drain_stale()?;
         self.send(cmd).await?;
+        self.receive(what, pick).await
+    }
+
+    /// Waits for the first reply `pick` accepts; every other frame is skipped and counted.
+    async fn receive<T>(
+        &mut self,
+        what: &'static str,
+        pick: impl Fn(Reply) -> Option<T>,
+    ) -> Result<T, ClientError> {
         let deadline = Instant::now() + self.timeout;
         loop {
             while let Some(payload) = self.decoder.next_frame() {
@@ -179,5 +224,12 @@ impl VescClient {
                 }
             }
         }
+    }
+}
+
+fn pick_values_selective(r: Reply) -> Option<(u32, Values)> {
+    match r {
+        Reply::ValuesSelective { mask, values } => Some((mask, values)),
+        _ => None,
     }
 }

@@ -32,8 +32,9 @@ const DUPLEX_BUFFER: usize = 64 * 1024;
 const WRITE_STALL: Duration = Duration::from_millis(200);
 /// Period at which an idle link keeps the physics current.
 const IDLE_TICK: Duration = Duration::from_millis(50);
-/// Bytes released per paced write.
-const PACE_CHUNK: usize = 16;
+/// Bytes released per paced write: a VESC reply or a rig-board line arrives whole, when its
+/// last byte would have (the host cannot use part of a frame).
+const PACE_CHUNK: usize = 96;
 
 /// Baud rates at which the links are paced (bytes no faster than baud / 10 per second).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -282,8 +283,13 @@ enum Event {
     Tick,
 }
 
+/// Time the pacer spins instead of sleeping: a thread's sleep overshoots by the kernel's
+/// timer slack (50 µs by default) plus the wake-up, several times per cycle.
+const SPIN_S: f64 = 100e-6;
+
 /// Sleeps until `t_s` on the shared clock: tokio's timer for the bulk, a short blocking
-/// sleep for the sub-millisecond rest (this thread serves only one link).
+/// sleep for the sub-millisecond rest and a spin for the last [`SPIN_S`] (this thread
+/// serves only one link).
 async fn sleep_until(shared: &Shared, t_s: f64) {
     let remaining = t_s - shared.now_s();
     if remaining <= 0.0 {
@@ -292,9 +298,12 @@ async fn sleep_until(shared: &Shared, t_s: f64) {
     if remaining > 0.002 {
         tokio::time::sleep(Duration::from_secs_f64(remaining - 0.0015)).await;
     }
-    let rest = t_s - shared.now_s();
+    let rest = t_s - shared.now_s() - SPIN_S;
     if rest > 0.0 {
         std::thread::sleep(Duration::from_secs_f64(rest));
+    }
+    while shared.now_s() < t_s {
+        std::hint::spin_loop();
     }
 }
 
