@@ -76,3 +76,29 @@ pub(crate) fn non_negative(name: &'static str, value: f64) -> Result<f64, Contro
         })
     }
 }
+
+/// Checks output limits when a controller is built: `u_min < u_max`, neither NaN. The
+/// error names `u_max`.
+pub(crate) fn output_limits(u_min: f64, u_max: f64) -> Result<(), ControlError> {
+    if u_min.is_nan() || u_max.is_nan() || u_min >= u_max {
+        return Err(ControlError::InvalidParameter {
+            name: "u_max",
+            value: u_max,
+            why: "must be greater than u_min",
+        });
+    }
+    Ok(())
+}
+
+/// Checks output limits moved on a running controller: `u_min <= u_max` (equal limits hold
+/// `u` at that value), neither NaN. The error names `u_max`.
+pub(crate) fn moved_output_limits(u_min: f64, u_max: f64) -> Result<(), ControlError> {
+    if u_min.is_nan() || u_max.is_nan() || u_min > u_max {
+        return Err(ControlError::InvalidParameter {
+            name: "u_max",
+            value: u_max,
+            why: "must be at least u_min",
+        });
+    }
+    Ok(())
+}

@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{ControlError, non_negative, positive};
+use crate::error::{ControlError, moved_output_limits, non_negative, output_limits, positive};
 
 /// Gains, sample time, derivative filter and output limits of a [`Pid`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -49,13 +49,7 @@ impl Pid {
                 });
             }
         }
-        if p.u_min.is_nan() || p.u_max.is_nan() || p.u_min >= p.u_max {
-            return Err(ControlError::InvalidParameter {
-                name: "u_max",
-                value: p.u_max,
-                why: "must be greater than u_min",
-            });
-        }
+        output_limits(p.u_min, p.u_max)?;
         Ok(Self {
             p,
             integral: 0.0,
@@ -90,13 +84,7 @@ impl Pid {
     /// and holds `u` there; NaN or `u_min > u_max` is rejected and the previous limits are
     /// kept. The integrator is brought back inside the new range.
     pub fn set_limits(&mut self, u_min: f64, u_max: f64) -> Result<(), ControlError> {
-        if u_min.is_nan() || u_max.is_nan() || u_min > u_max {
-            return Err(ControlError::InvalidParameter {
-                name: "u_max",
-                value: u_max,
-                why: "must be at least u_min",
-            });
-        }
+        moved_output_limits(u_min, u_max)?;
         self.p.u_min = u_min;
         self.p.u_max = u_max;
         self.integral = self.integral.clamp(u_min, u_max);

@@ -42,7 +42,8 @@ pub fn document() -> Value {
         "up_down": {"type": "boolean", "description": "back down the same steps (false)"},
         "repeats": {"type": "integer", "minimum": 1, "description": "passes (1)"}}});
     let sweep = json!({"type": "object", "additionalProperties": false, "properties": {
-        "prop": {"type": "string"}, "plan": plan, "label": {"type": "string"}}});
+        "prop": {"type": "string"}, "plan": plan, "label": {"type": "string"},
+        "unslewed": {"type": "boolean", "description": "duty steps without the default 0.5/s slew limit (identifies J)"}}});
     let speed = json!({"type": "object", "additionalProperties": false, "properties": {
         "controller": {"enum": ["adrc", "pid"]},
         "adrc": {"type": "object", "properties": {"omega_o": num("rad/s (150)"),
@@ -174,7 +175,7 @@ pub fn document() -> Value {
     );
     add(
         "/api/identify",
-        json!({"post": op("Fit C_th and C_q per propeller from sweep runs",
+        json!({"post": op("Fit C_th and C_q per propeller from sweep runs, and the motor (K_t, K_e, R_a, I0, J with 95 % intervals, refusals with reasons) from their rig files",
         Some(json!({"type": "object", "properties": {"runs": {"type": "array", "items": {"type": "string"}}}})), "200")}),
     );
     add(

@@ -20,8 +20,10 @@ pub const MAX_STEPS: usize = 200;
 /// Slew limit when the plan sets none, normalised demand (duty) per second: a step change of
 /// duty makes an inrush current, and a drop to zero brakes the motor hard.
 pub const DEFAULT_SLEW_PER_S: f64 = 0.5;
-/// Sample period of a sweep.
-const PERIOD: Duration = Duration::from_millis(20);
+/// Sample period of a sweep: 250 Hz, what a 115200-baud VESC UART carries, so that the
+/// step responses of an unslewed sweep resolve the mechanical time constant (tens of ms)
+/// and identify J.
+const PERIOD: Duration = Duration::from_millis(4);
 
 /// `POST /api/sweeps` body.
 #[derive(Debug, Clone, Deserialize)]
@@ -36,6 +38,32 @@ pub struct SweepRequest {
     /// Label for the run list.
     #[serde(default)]
     pub label: Option<String>,
+    /// Duty steps without the default slew limit, so that the step responses identify the
+    /// inertia J (each step then draws an inrush current, limited by the ESC). A plan's own
+    /// `slew_per_s` applies either way.
+    #[serde(default)]
+    pub unslewed: bool,
+}
+
+impl SweepRequest {
+    /// The plan as it runs: one without a slew limit of its own slews at
+    /// [`DEFAULT_SLEW_PER_S`] unless the request is `unslewed`.
+    pub fn effective_plan(&self) -> SweepPlan {
+        if self.unslewed {
+            self.plan.0.clone()
+        } else {
+            with_default_slew(self.plan.0.clone())
+        }
+    }
+}
+
+/// `plan` with [`DEFAULT_SLEW_PER_S`] (over the unit's range) when it has no slew limit.
+pub fn with_default_slew(mut plan: SweepPlan) -> SweepPlan {
+    if plan.slew_per_s.is_none() {
+        let (lo, hi) = plan.unit.range();
+        plan.slew_per_s = Some(DEFAULT_SLEW_PER_S * (hi - lo));
+    }
+    plan
 }
 
 /// A [`SweepPlan`] as the API takes it: `kind` defaults to `steps`, and a `steps` plan's
@@ -454,17 +482,15 @@ pub struct SweepProgram {
 }
 
 impl SweepProgram {
-    /// A sweep of `plan` reporting to `ctl`; the outcome arrives on the receiver. Without a
-    /// slew limit in the plan it slews at [`DEFAULT_SLEW_PER_S`]. Fails on a plan
-    /// [`SweepPlan::steps`] refuses.
+    /// A sweep of `plan` reporting to `ctl`; the outcome arrives on the receiver. The duty
+    /// slews at the plan's `slew_per_s`, and steps without one (see
+    /// [`SweepRequest::effective_plan`]). Fails on a plan [`SweepPlan::steps`] refuses.
     pub fn new(
         plan: SweepPlan,
         ctl: JobCtl,
     ) -> Result<(Self, oneshot::Receiver<SweepOutcome>), String> {
         let steps = plan.steps().map_err(|e| e.to_string())?;
-        let (lo, hi) = plan.unit.range();
-        let slew = plan.slew_per_s.unwrap_or(DEFAULT_SLEW_PER_S * (hi - lo));
-        let seq = Sequencer::new(steps, plan.unit.zero(), Some(slew));
+        let seq = Sequencer::new(steps, plan.unit.zero(), plan.slew_per_s);
         let (tx, rx) = oneshot::channel();
         Ok((
             Self {
@@ -653,7 +679,8 @@ mod tests {
     /// [`run`], also returning what the program streamed to its run-file writer.
     fn run_streamed(plan: SweepPlan) -> (Vec<StepResult>, Vec<f64>, Vec<RunEvent>) {
         let jobs = Jobs::new();
-        let (mut p, mut rx) = SweepProgram::new(plan, jobs.create(JobKind::Sweep)).expect("plan");
+        let (mut p, mut rx) =
+            SweepProgram::new(with_default_slew(plan), jobs.create(JobKind::Sweep)).expect("plan");
         let (files_tx, files_rx) = std::sync::mpsc::channel();
         p.stream_run_files(files_tx);
         let t0 = Instant::now();
@@ -871,6 +898,22 @@ mod tests {
         // 0.8 at 0.5/s takes 1.6 s each way; the program ends only at zero.
         assert!(duties.len() >= 2 * 160 + 20, "{} cycles", duties.len());
         assert!(duties.last().copied().expect("ran") < 0.01);
+    }
+
+    #[test]
+    fn an_unslewed_sweep_steps_the_duty() {
+        let req: SweepRequest = serde_json::from_str(
+            r#"{"unslewed": true, "plan": {"kind": "steps", "from": 0.8, "to": 0.8, "count": 1,
+                "settle_s": 0.1, "measure_s": 0.1}}"#,
+        )
+        .expect("request");
+        assert_eq!(req.effective_plan().slew_per_s, None);
+        let jobs = Jobs::new();
+        let (mut p, _rx) =
+            SweepProgram::new(req.effective_plan(), jobs.create(JobKind::Sweep)).expect("plan");
+        let t0 = Instant::now();
+        let first = p.step(t0, &Sample::default());
+        assert_eq!(first, Some(0.8), "the first cycle is already at the step");
     }
 
     #[test]

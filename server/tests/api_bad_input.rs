@@ -8,12 +8,10 @@ use axum::body::Body;
 use axum::http::{Request, StatusCode};
 use serde_json::json;
 
-async fn armed_app() -> (tempfile::TempDir, axum::Router) {
+/// [`armed_app`] with its data in a fresh temporary directory (kept alive by the caller).
+async fn armed_app_in_temp_dir() -> (tempfile::TempDir, axum::Router) {
     let dir = tempfile::tempdir().unwrap();
-    let st = state(dir.path());
-    ready(&st).await;
-    let app = thrustlab::app(st);
-    arm(&app, ALICE).await;
+    let app = armed_app(&state(dir.path())).await;
     (dir, app)
 }
 
@@ -35,7 +33,7 @@ async fn rejected(
 
 #[tokio::test]
 async fn wrong_types_and_unknown_fields_name_the_field() {
-    let (_d, app) = armed_app().await;
+    let (_d, app) = armed_app_in_temp_dir().await;
     let (s, code, msg) = rejected(&app, "/api/sweeps", json!({"plan": {"count": "nine"}})).await;
     assert_eq!(
         (s, code.as_str()),
@@ -71,7 +69,7 @@ async fn wrong_types_and_unknown_fields_name_the_field() {
 
 #[tokio::test]
 async fn job_sizes_are_bounded() {
-    let (_d, app) = armed_app().await;
+    let (_d, app) = armed_app_in_temp_dir().await;
     let (s, _, msg) = rejected(&app, "/api/sweeps", json!({"plan": {"count": 201}})).await;
     assert_eq!(s, StatusCode::BAD_REQUEST);
     assert!(msg.contains("plan.count"), "{msg}");
@@ -99,7 +97,7 @@ async fn job_sizes_are_bounded() {
 
 #[tokio::test]
 async fn malformed_oversized_and_untyped_bodies() {
-    let (_d, app) = armed_app().await;
+    let (_d, app) = armed_app_in_temp_dir().await;
     let raw = |body: Vec<u8>, ctype: Option<&str>| {
         let mut b = Request::builder()
             .method("POST")
@@ -131,19 +129,11 @@ async fn malformed_oversized_and_untyped_bodies() {
 
 #[tokio::test]
 async fn a_post_without_a_body_uses_the_defaults() {
-    let (_d, app) = armed_app().await;
+    let (_d, app) = armed_app_in_temp_dir().await;
     let (s, v) = call(&app, "POST", "/api/speed-tests", Some(ALICE), None).await;
     assert_eq!(s, StatusCode::ACCEPTED, "{v}");
     let id = v["id"].as_str().unwrap();
-    let (s, _) = call(
-        &app,
-        "DELETE",
-        &format!("/api/speed-tests/{id}"),
-        Some(ALICE),
-        None,
-    )
-    .await;
-    assert_eq!(s, StatusCode::OK);
+    delete_ok(&app, &format!("/api/speed-tests/{id}")).await;
     let (s, v) = call(&app, "GET", "/api/sweeps/nope", None, None).await;
     assert_eq!(
         (s, v["error"]["code"].clone()),

@@ -78,9 +78,7 @@ async fn pages_and_assets_are_served_with_a_session_cookie() {
 #[tokio::test]
 async fn arming_needs_confirmation_and_one_controller_at_a_time() {
     let dir = tempfile::tempdir().unwrap();
-    let st = state(dir.path());
-    ready(&st).await;
-    let app = thrustlab::app(st);
+    let app = ready_app(&state(dir.path())).await;
     let (s, v) = call(&app, "POST", "/api/rig/arm", Some(ALICE), Some(json!({}))).await;
     assert_eq!(s, StatusCode::BAD_REQUEST);
     assert!(
@@ -116,17 +114,8 @@ async fn arming_needs_confirmation_and_one_controller_at_a_time() {
 async fn estop_from_a_viewer_latches_and_stops_the_motor() {
     let dir = tempfile::tempdir().unwrap();
     let st = state(dir.path());
-    ready(&st).await;
-    let app = thrustlab::app(st.clone());
-    arm(&app, ALICE).await;
-    let (s, v) = call(
-        &app,
-        "POST",
-        "/api/rig/duty",
-        Some(ALICE),
-        Some(json!({"duty": 0.4})),
-    )
-    .await;
+    let app = armed_app(&st).await;
+    let (s, v) = set_duty(&app, ALICE, 0.4).await;
     assert_eq!(s, StatusCode::OK, "{v}");
     tokio::time::sleep(Duration::from_millis(800)).await;
     let before = st.rig.status().sample.speed_rpm;
@@ -169,8 +158,7 @@ async fn estop_from_a_viewer_latches_and_stops_the_motor() {
 async fn sweep_runs_files_identify_and_params() {
     let dir = tempfile::tempdir().unwrap();
     let st = state(dir.path());
-    ready(&st).await;
-    let app = thrustlab::app(st.clone());
+    let app = ready_app(&st).await;
     // Not armed: refused, nothing queued.
     let (s, v) = call(
         &app,
@@ -187,17 +175,7 @@ async fn sweep_runs_files_identify_and_params() {
     let (s, _) = call(&app, "POST", "/api/rig/tare", Some(ALICE), None).await;
     assert_eq!(s, StatusCode::OK);
     arm(&app, ALICE).await;
-    let (s, v) = call(
-        &app,
-        "POST",
-        "/api/sweeps",
-        Some(ALICE),
-        Some(short_sweep()),
-    )
-    .await;
-    assert_eq!(s, StatusCode::ACCEPTED, "{v}");
-    assert_eq!(v["status"], "queued");
-    let id = v["id"].as_str().unwrap().to_owned();
+    let id = start_job(&app, "/api/sweeps", short_sweep()).await;
     let job = wait_job(&app, "/api/sweeps", &id, Duration::from_secs(20)).await;
     assert_eq!(job["status"], "done", "{job}");
     let steps = job["result"]["steps"].as_array().unwrap();
@@ -296,15 +274,7 @@ async fn sweep_runs_files_identify_and_params() {
         v["error"]["message"].as_str().unwrap().contains("runs[1]"),
         "{v}"
     );
-    let (s, _) = call(
-        &app,
-        "DELETE",
-        &format!("/api/runs/{id}"),
-        Some(ALICE),
-        None,
-    )
-    .await;
-    assert_eq!(s, StatusCode::OK);
+    delete_ok(&app, &format!("/api/runs/{id}")).await;
     let (s, _) = call(&app, "GET", &format!("/api/runs/{id}"), None, None).await;
     assert_eq!(s, StatusCode::NOT_FOUND);
 }
@@ -313,13 +283,10 @@ async fn sweep_runs_files_identify_and_params() {
 async fn cancelling_a_sweep_stops_the_motor_and_keeps_the_measured_steps() {
     let dir = tempfile::tempdir().unwrap();
     let st = state(dir.path());
-    ready(&st).await;
-    let app = thrustlab::app(st.clone());
-    arm(&app, ALICE).await;
+    let app = armed_app(&st).await;
     let plan =
         json!({"plan": {"from": 0.3, "to": 0.6, "count": 20, "settle_s": 0.2, "measure_s": 0.1}});
-    let (_, v) = call(&app, "POST", "/api/sweeps", Some(ALICE), Some(plan)).await;
-    let id = v["id"].as_str().unwrap().to_owned();
+    let id = start_job(&app, "/api/sweeps", plan).await;
     tokio::time::sleep(Duration::from_millis(1000)).await;
     let (s, _) = call(
         &app,
@@ -418,22 +385,18 @@ async fn simulation_of_both_controllers_with_a_small_monte_carlo() {
 #[tokio::test]
 async fn rig_jobs_queue_one_behind_the_other() {
     let dir = tempfile::tempdir().unwrap();
-    let st = state(dir.path());
-    ready(&st).await;
-    let app = thrustlab::app(st.clone());
-    arm(&app, ALICE).await;
+    let app = armed_app(&state(dir.path())).await;
     let plan =
         json!({"plan": {"from": 0.2, "to": 0.3, "count": 2, "settle_s": 0.2, "measure_s": 0.1}});
-    let (_, a) = call(&app, "POST", "/api/sweeps", Some(ALICE), Some(plan.clone())).await;
-    let (_, b) = call(&app, "POST", "/api/sweeps", Some(ALICE), Some(plan)).await;
-    let (a, b) = (a["id"].as_str().unwrap(), b["id"].as_str().unwrap());
+    let a = start_job(&app, "/api/sweeps", plan.clone()).await;
+    let b = start_job(&app, "/api/sweeps", plan).await;
     tokio::time::sleep(Duration::from_millis(200)).await;
     let (_, jb) = call(&app, "GET", &format!("/api/sweeps/{b}"), None, None).await;
     assert_eq!(jb["status"], "queued", "{jb}");
     let (_, live) = call(&app, "GET", "/api/jobs", None, None).await;
     assert_eq!(live.as_array().unwrap().len(), 2);
-    let ja = wait_job(&app, "/api/sweeps", a, Duration::from_secs(10)).await;
-    let jb = wait_job(&app, "/api/sweeps", b, Duration::from_secs(10)).await;
+    let ja = wait_job(&app, "/api/sweeps", &a, Duration::from_secs(10)).await;
+    let jb = wait_job(&app, "/api/sweeps", &b, Duration::from_secs(10)).await;
     assert_eq!(
         (ja["status"].clone(), jb["status"].clone()),
         (json!("done"), json!("done"))

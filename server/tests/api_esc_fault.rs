@@ -18,18 +18,9 @@ async fn an_esc_fault_during_a_speed_test_latches_a_cutoff_with_its_code() {
     // (the firmware checks it only while driving), FAULT_CODE_UNDER_VOLTAGE = 2.
     cfg.rig.esc.v_in_min_v = cfg.rig.bench.battery_voltage_v + 5.0;
     let st = state_with_rig(dir.path(), cfg, |i| i.loop_rate_hz = 250.0);
-    ready(&st).await;
-    let app = thrustlab::app(st.clone());
-    arm(&app, ALICE).await;
+    let app = armed_app(&st).await;
     let body = json!({"step": {"from_rpm": 2000.0, "to_rpm": 4000.0, "hold_s": 1.0, "pre_s": 0.5}});
-    let (_, v) = call(&app, "POST", "/api/speed-tests", Some(ALICE), Some(body)).await;
-    let job = wait_job(
-        &app,
-        "/api/speed-tests",
-        v["id"].as_str().unwrap(),
-        Duration::from_secs(15),
-    )
-    .await;
+    let job = run_job(&app, "/api/speed-tests", body, Duration::from_secs(15)).await;
     assert_eq!(job["status"], "failed", "{job}");
     let status = st.rig.status();
     let cutoff = status.cutoff.expect("a latched cutoff");

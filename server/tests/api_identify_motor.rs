@@ -2,9 +2,9 @@
 //! run files a sweep leaves in `<data>/runs/<id>/rig/`:
 //!
 //! * a browser sweep on the virtual rig gives K_t, K_e, R_a and I₀ that match the rig's
-//!   truth, and refuses J with the reason (its steps are slew-limited 20 ms rows), so the
+//!   truth, and refuses J with the reason (its steps are slew-limited by default), so the
 //!   next speed test falls back to the rig's b0 and says why;
-//! * run files with unslewed 1 kHz duty steps (`thrustlab sweep`) give J as well, and the
+//! * an unslewed browser sweep (duty steps, 250 Hz rows) gives J as well, and the
 //!   next speed test runs on the identified `b0 = K_t/(J R_a)`;
 //! * runs without rig files, or with unreadable ones, still give the propeller; the motor
 //!   part says what went wrong.
@@ -194,51 +194,39 @@ async fn a_browser_sweep_identifies_the_motor_constants_and_says_why_not_j() {
 }
 
 #[tokio::test]
-async fn unslewed_duty_steps_give_j_and_the_speed_test_runs_on_the_identified_b0() {
+async fn an_unslewed_browser_sweep_gives_j_and_the_speed_test_runs_on_the_identified_b0() {
     let _turn = ONE_AT_A_TIME.lock().await;
     let t = truth();
     let dir = tempfile::tempdir().unwrap();
-    // `thrustlab sweep` on the virtual rig: duty steps, 1 kHz rows, written where a browser
-    // sweep writes its rig files; the server's start stores it as an interrupted run.
-    let id = "sweep-20261214T000000Z-c1100001";
-    let rig = dir.path().join("runs").join(id).join("rig");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_thrustlab"))
-        .args([
-            "sweep", "--prop", "15x8", "--arm", "--from", "0.2", "--to", "0.6",
-        ])
-        .args([
-            "--count",
-            "5",
-            "--settle",
-            "0.6",
-            "--measure",
-            "0.3",
-            "--out",
-        ])
-        .arg(&rig)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let st = state(dir.path());
     ready(&st).await;
     let app = thrustlab::app(st.clone());
+    arm(&app, ALICE).await;
+    // Duty steps (no slew limit), 250 Hz rows: the step responses resolve the mechanical
+    // time constant.
+    let plan = json!({"prop": "15x8", "unslewed": true, "plan": {"kind": "steps",
+        "from": 0.2, "to": 0.6, "count": 5, "settle_s": 0.6, "measure_s": 0.3}});
+    let (s, v) = call(&app, "POST", "/api/sweeps", Some(ALICE), Some(plan)).await;
+    assert_eq!(s, StatusCode::ACCEPTED, "{v}");
+    let id = v["id"].as_str().unwrap().to_owned();
+    let job = wait_job(&app, "/api/sweeps", &id, Duration::from_secs(25)).await;
+    assert_eq!(job["status"], "done", "{job}");
 
     let rep = identify(&app, json!({"runs": [id]})).await;
     let m = &rep["propellers"]["15x8"]["motor"];
     assert_eq!(m["status"], "identified", "{m}");
     assert!(m["dynamic"]["steps"].as_u64().unwrap() >= 3, "{m}");
-    // As the CLI's own test of the same data: J within 3 % and inside its interval.
+    // The CLI's own test of 1 kHz rows allows 3 %: R_a and K_e are held at their
+    // steady-state values, the ESC applies a new duty part-way through a sample, the
+    // tachometer reads whole r/min. These 250 Hz rows come out ≈ 4 % low (measured −3.5
+    // to −4.6 %): the truth inside the 95 % interval or within 6 %.
     let (j, ci) = est(&m["j_kg_m2"]);
     assert!(
-        (j - t.j_kg_m2).abs() < 0.03 * t.j_kg_m2,
-        "J = {j}, truth {}",
+        (ci[0] <= t.j_kg_m2 && t.j_kg_m2 <= ci[1]) || (j - t.j_kg_m2).abs() < 0.06 * t.j_kg_m2,
+        "J = {j} (95 % {ci:?}), truth {}",
         t.j_kg_m2
     );
-    assert!(ci[0] < j && j < ci[1], "{ci:?}");
+    assert!(ci[0] < j && j < ci[1] && ci[1] - ci[0] < 0.2 * j, "{ci:?}");
     let why_l = refusal(m, "l_a").unwrap();
     assert!(!why_l.is_empty());
     assert!(refusal(m, "j").is_none(), "{m}");
@@ -248,7 +236,7 @@ async fn unslewed_duty_steps_give_j_and_the_speed_test_runs_on_the_identified_b0
     let b0 = k_t / (j * r_a);
     let b0_true = t.k_t_nm_per_a / (t.j_kg_m2 * t.r_a_ohm);
     assert!(
-        (b0 - b0_true).abs() < 0.05 * b0_true,
+        (b0 - b0_true).abs() < 0.07 * b0_true,
         "b0 {b0} vs {b0_true}"
     );
     let (_, d) = call(&app, "GET", "/api/speed-tests/defaults", None, None).await;
@@ -263,7 +251,7 @@ async fn unslewed_duty_steps_give_j_and_the_speed_test_runs_on_the_identified_b0
         "{r}"
     );
     println!(
-        "CLI sweep: J = {j:.4e} kg·m² (95 % {ci:?}, truth {:.4e}), b0 = {b0:.1} (truth {b0_true:.1}) (rad/s²)/V",
+        "unslewed browser sweep: J = {j:.4e} kg·m² (95 % {ci:?}, truth {:.4e}), b0 = {b0:.1} (truth {b0_true:.1}) (rad/s²)/V",
         t.j_kg_m2
     );
 }

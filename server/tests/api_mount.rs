@@ -30,25 +30,14 @@ async fn mount(app: &axum::Router, session: &str, prop: &str) -> (StatusCode, Va
 async fn sweep(app: &axum::Router, prop: &str) -> Value {
     let mut body = short_sweep();
     body["prop"] = json!(prop);
-    let (s, v) = call(app, "POST", "/api/sweeps", Some(ALICE), Some(body)).await;
-    assert_eq!(s, StatusCode::ACCEPTED, "{v}");
-    let job = wait_job(
-        app,
-        "/api/sweeps",
-        v["id"].as_str().unwrap(),
-        Duration::from_secs(30),
-    )
-    .await;
-    assert_eq!(job["status"], "done", "{job}");
-    job
+    finish_job(app, "/api/sweeps", body, Duration::from_secs(30)).await
 }
 
 #[tokio::test]
 async fn the_virtual_rig_mounts_either_preset_and_both_are_identified_side_by_side() {
     let dir = tempfile::tempdir().unwrap();
     let st = state(dir.path());
-    ready(&st).await;
-    let app = thrustlab::app(st.clone());
+    let app = ready_app(&st).await;
     let (_, rig) = call(&app, "GET", "/api/rig", Some(ALICE), None).await;
     assert_eq!(
         (rig["prop"].as_str(), rig["virtual"].as_bool()),
@@ -69,28 +58,14 @@ async fn the_virtual_rig_mounts_either_preset_and_both_are_identified_side_by_si
         (s, v["error"]["code"].as_str()),
         (StatusCode::CONFLICT, Some("rig_busy"))
     );
-    let (s, _) = call(
-        &app,
-        "POST",
-        "/api/rig/duty",
-        Some(ALICE),
-        Some(json!({"duty": 0.1})),
-    )
-    .await;
+    let (s, _) = set_duty(&app, ALICE, 0.1).await;
     assert_eq!(s, StatusCode::OK);
     let (s, v) = mount(&app, ALICE, "21x10").await;
     assert_eq!(
         (s, v["error"]["code"].as_str()),
         (StatusCode::CONFLICT, Some("motor_running"))
     );
-    call(
-        &app,
-        "POST",
-        "/api/rig/duty",
-        Some(ALICE),
-        Some(json!({"duty": 0.0})),
-    )
-    .await;
+    set_duty(&app, ALICE, 0.0).await;
 
     // Mounted: a new bench (12 S instead of 6 S), still armed by the same session.
     let (s, v) = mount(&app, ALICE, "21x10").await;
@@ -144,8 +119,7 @@ async fn a_hardware_rig_refuses_to_mount() {
         i.is_virtual = false;
         i.label = "serial:/dev/ttyUSB0:921600 + serial:/dev/ttyACM0:115200".into();
     });
-    ready(&st).await;
-    let app = thrustlab::app(st.clone());
+    let app = ready_app(&st).await;
     let (s, v) = mount(&app, ALICE, "21x10").await;
     assert_eq!(
         (s, v["error"]["code"].as_str()),

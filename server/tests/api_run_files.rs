@@ -43,16 +43,11 @@ async fn download(app: &Router, uri: &str) -> (StatusCode, String, Vec<u8>) {
 #[tokio::test]
 async fn a_sweep_writes_its_run_files_as_it_goes_and_lists_them() {
     let dir = tempfile::tempdir().unwrap();
-    let st = state(dir.path());
-    ready(&st).await;
-    let app = thrustlab::app(st.clone());
-    arm(&app, ALICE).await;
+    let app = armed_app(&state(dir.path())).await;
     // 12 steps of ≥ 0.5 s: long enough to look at the files half way.
     let plan = json!({"prop": "15x8", "plan": {"from": 0.3, "to": 0.6, "count": 12,
         "settle_s": 0.3, "measure_s": 0.2}});
-    let (s, v) = call(&app, "POST", "/api/sweeps", Some(ALICE), Some(plan)).await;
-    assert_eq!(s, StatusCode::ACCEPTED, "{v}");
-    let id = v["id"].as_str().unwrap().to_owned();
+    let id = start_job(&app, "/api/sweeps", plan).await;
     let rig = dir.path().join("runs").join(&id).join("rig");
 
     // While it runs: two steps summarised means their rows are on disk already.
@@ -84,15 +79,7 @@ async fn a_sweep_writes_its_run_files_as_it_goes_and_lists_them() {
         std::fs::copy(rig.join(f), crashed_rig.join(f)).unwrap();
     }
 
-    let (s, v) = call(
-        &app,
-        "DELETE",
-        &format!("/api/sweeps/{id}"),
-        Some(ALICE),
-        None,
-    )
-    .await;
-    assert_eq!(s, StatusCode::OK, "{v}");
+    delete_ok(&app, &format!("/api/sweeps/{id}")).await;
     let job = wait_job(&app, "/api/sweeps", &id, Duration::from_secs(20)).await;
     assert_eq!(job["status"], "cancelled", "{job}");
     let steps = job["result"]["steps"].as_array().unwrap().len();
@@ -153,15 +140,7 @@ async fn a_sweep_writes_its_run_files_as_it_goes_and_lists_them() {
     assert_eq!(body, std::fs::read(rig.join("raw.csv")).unwrap());
 
     // Deleting the run removes the rig folder too.
-    let (s, _) = call(
-        &app,
-        "DELETE",
-        &format!("/api/runs/{id}"),
-        Some(ALICE),
-        None,
-    )
-    .await;
-    assert_eq!(s, StatusCode::OK);
+    delete_ok(&app, &format!("/api/runs/{id}")).await;
     assert!(!dir.path().join("runs").join(&id).exists());
 
     check_recovered(crashed.path(), &id).await;
@@ -236,15 +215,7 @@ async fn check_recovered(crashed: &Path, id: &str) {
         steps.len(),
         run["downloads"].as_array().unwrap().len()
     );
-    let (s, _) = call(
-        &app,
-        "DELETE",
-        &format!("/api/runs/{id}"),
-        Some(ALICE),
-        None,
-    )
-    .await;
-    assert_eq!(s, StatusCode::OK);
+    delete_ok(&app, &format!("/api/runs/{id}")).await;
     assert!(!crashed.join("runs").join(id).exists());
 }
 
@@ -322,8 +293,7 @@ async fn run_file_names_cannot_leave_the_run_folder() {
         assert!(!String::from_utf8_lossy(&body).contains(SECRET), "{uri}");
     }
     // Deleting the run removes its folder, and nothing beside it.
-    let (s, _) = call(&app, "DELETE", "/api/runs/r1", Some(ALICE), None).await;
-    assert_eq!(s, StatusCode::OK);
+    delete_ok(&app, "/api/runs/r1").await;
     assert!(!dir.path().join("runs").join("r1").exists());
     assert!(dir.path().join("secret.txt").is_file());
     assert!(dir.path().join("runs").join("secret.txt").is_file());

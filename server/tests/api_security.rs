@@ -103,8 +103,7 @@ async fn foreign_hosts_are_rejected_everywhere() {
 async fn actuating_requests_from_foreign_origins_are_rejected() {
     let dir = tempfile::tempdir().unwrap();
     let st = state(dir.path());
-    ready(&st).await;
-    let app = thrustlab::app(st.clone());
+    let app = ready_app(&st).await;
     let cookie = format!("thrustlab_session={ALICE}");
     for uri in [
         "/api/rig/estop",

@@ -10,7 +10,6 @@ use std::time::Duration;
 use api_common::*;
 use axum::http::StatusCode;
 use http_body_util::BodyExt;
-use serde_json::json;
 use thrustlab::AppState;
 use tower::ServiceExt;
 
@@ -58,19 +57,11 @@ async fn open_stream(app: &axum::Router, session: &str) -> axum::body::Body {
 async fn closing_the_controllers_stream_stops_the_motor() {
     let dir = tempfile::tempdir().unwrap();
     let st = state(dir.path());
-    ready(&st).await;
-    let app = thrustlab::app(st.clone());
+    let app = ready_app(&st).await;
     let stream = open_stream(&app, ALICE).await;
     let viewer = open_stream(&app, BOB).await;
     arm(&app, ALICE).await;
-    call(
-        &app,
-        "POST",
-        "/api/rig/duty",
-        Some(ALICE),
-        Some(json!({"duty": 0.3})),
-    )
-    .await;
+    set_duty(&app, ALICE, 0.3).await;
     // The viewer leaving changes nothing.
     drop(viewer);
     tokio::time::sleep(Duration::from_millis(2500)).await;
@@ -88,8 +79,7 @@ async fn closing_the_controllers_stream_stops_the_motor() {
 async fn a_reload_keeps_control() {
     let dir = tempfile::tempdir().unwrap();
     let st = state(dir.path());
-    ready(&st).await;
-    let app = thrustlab::app(st.clone());
+    let app = ready_app(&st).await;
     let first = open_stream(&app, ALICE).await;
     arm(&app, ALICE).await;
     drop(first);
@@ -105,22 +95,10 @@ async fn jobs_are_listed_again_after_a_restart() {
     let dir = tempfile::tempdir().unwrap();
     let id = {
         let st = state(dir.path());
-        ready(&st).await;
-        let app = thrustlab::app(st.clone());
-        arm(&app, ALICE).await;
-        let (_, v) = call(
-            &app,
-            "POST",
-            "/api/sweeps",
-            Some(ALICE),
-            Some(short_sweep()),
-        )
-        .await;
-        let id = v["id"].as_str().unwrap().to_owned();
-        let job = wait_job(&app, "/api/sweeps", &id, Duration::from_secs(20)).await;
-        assert_eq!(job["status"], "done");
+        let app = armed_app(&st).await;
+        let job = finish_job(&app, "/api/sweeps", short_sweep(), Duration::from_secs(20)).await;
         st.rig.shutdown().await;
-        id
+        job["id"].as_str().unwrap().to_owned()
     };
     let app = thrustlab::app(
         AppState::with_virtual_rig(

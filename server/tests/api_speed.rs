@@ -12,21 +12,22 @@ use serde_json::json;
 
 static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
+/// The last value of the series `key` of a speed test's result.
+fn last_of(result: &serde_json::Value, key: &str) -> f64 {
+    let series = result[key].as_array().unwrap();
+    series.last().unwrap().as_f64().unwrap()
+}
+
 #[tokio::test]
 async fn speed_test_tracks_the_step_at_the_requested_rate() {
     let _turn = ONE_AT_A_TIME.lock().await;
     let dir = tempfile::tempdir().unwrap();
     let st = state(dir.path());
-    ready(&st).await;
-    let app = thrustlab::app(st.clone());
-    arm(&app, ALICE).await;
+    let app = armed_app(&st).await;
     let body = json!({"controller": "adrc", "adrc": {"omega_o": 150.0, "omega_c": 30.0, "order": 1},
         "step": {"from_rpm": 2000.0, "to_rpm": 4000.0, "hold_s": 1.5, "pre_s": 0.8}, "rate_hz": 500.0});
-    let (s, v) = call(&app, "POST", "/api/speed-tests", Some(ALICE), Some(body)).await;
-    assert_eq!(s, StatusCode::ACCEPTED, "{v}");
-    let id = v["id"].as_str().unwrap().to_owned();
-    let job = wait_job(&app, "/api/speed-tests", &id, Duration::from_secs(15)).await;
-    assert_eq!(job["status"], "done", "{job}");
+    let job = finish_job(&app, "/api/speed-tests", body, Duration::from_secs(15)).await;
+    let id = job["id"].as_str().unwrap();
     let r = &job["result"];
     let rate = r["rate_hz"].as_f64().unwrap();
     // 500 Hz asked; at least the 250 Hz a VESC UART allows even on a busy test machine.
@@ -46,26 +47,14 @@ async fn speed_test_tracks_the_step_at_the_requested_rate() {
     assert!(m["settling_time_s"].as_f64().unwrap() < 1.2, "{m}");
     assert!(m["overshoot_pct"].as_f64().unwrap() < 10.0, "{m}");
     assert!(m["iae_rpm_s"].as_f64().unwrap() > 0.0);
-    let last = r["speed_rpm"]
-        .as_array()
-        .unwrap()
-        .last()
-        .unwrap()
-        .as_f64()
-        .unwrap();
+    let last = last_of(r, "speed_rpm");
     assert!((last - 4000.0).abs() < 40.0, "final speed {last}");
     let n = r["t_s"].as_array().unwrap().len();
     for k in ["speed_rpm", "ref_rpm", "duty", "voltage_v", "disturbance"] {
         assert_eq!(r[k].as_array().unwrap().len(), n, "{k}");
     }
     // The observer sees the load: f̂ < 0 (drag and back-EMF oppose the input).
-    let f_end = r["disturbance"]
-        .as_array()
-        .unwrap()
-        .last()
-        .unwrap()
-        .as_f64()
-        .unwrap();
+    let f_end = last_of(r, "disturbance");
     assert!(f_end < 0.0, "{f_end}");
     assert_eq!(st.rig.status().duty, 0.0);
     let (s, _) = call(
@@ -94,10 +83,7 @@ async fn the_speed_loop_runs_over_a_paced_115200_baud_vesc_uart() {
         esc_baud: 115_200,
         board_baud: 921_600,
     });
-    let st = state_with_rig(dir.path(), cfg, |i| i.loop_rate_hz = 250.0);
-    ready(&st).await;
-    let app = thrustlab::app(st);
-    arm(&app, ALICE).await;
+    let app = armed_app(&state_with_rig(dir.path(), cfg, |i| i.loop_rate_hz = 250.0)).await;
     let body = json!({"step": {"from_rpm": 2000.0, "to_rpm": 4000.0, "hold_s": 1.0, "pre_s": 0.5}});
     let (_, v) = call(&app, "POST", "/api/speed-tests", Some(ALICE), Some(body)).await;
     let job = wait_job(
@@ -130,11 +116,7 @@ async fn the_speed_loop_runs_over_a_paced_115200_baud_vesc_uart() {
 async fn short_adrc_step(app: &axum::Router, adrc: serde_json::Value) -> serde_json::Value {
     let body = json!({"controller": "adrc", "adrc": adrc,
         "step": {"from_rpm": 2000.0, "to_rpm": 3000.0, "hold_s": 0.5, "pre_s": 0.3}});
-    let (s, v) = call(app, "POST", "/api/speed-tests", Some(ALICE), Some(body)).await;
-    assert_eq!(s, StatusCode::ACCEPTED, "{v}");
-    let id = v["id"].as_str().unwrap().to_owned();
-    let job = wait_job(app, "/api/speed-tests", &id, Duration::from_secs(15)).await;
-    assert_eq!(job["status"], "done", "{job}");
+    let job = finish_job(app, "/api/speed-tests", body, Duration::from_secs(15)).await;
     job["result"].clone()
 }
 
@@ -143,8 +125,7 @@ async fn without_identified_motor_constants_b0_comes_from_the_rig_and_says_so() 
     let _turn = ONE_AT_A_TIME.lock().await;
     let dir = tempfile::tempdir().unwrap();
     let st = state(dir.path());
-    ready(&st).await;
-    let app = thrustlab::app(st.clone());
+    let app = ready_app(&st).await;
     let rig_b0 = st.info().b0;
 
     // Nothing identified yet.
@@ -157,23 +138,7 @@ async fn without_identified_motor_constants_b0_comes_from_the_rig_and_says_so() 
 
     // A sweep and its identification give the propeller, not the motor's inertia.
     arm(&app, ALICE).await;
-    let (s, v) = call(
-        &app,
-        "POST",
-        "/api/sweeps",
-        Some(ALICE),
-        Some(short_sweep()),
-    )
-    .await;
-    assert_eq!(s, StatusCode::ACCEPTED, "{v}");
-    let sweep = wait_job(
-        &app,
-        "/api/sweeps",
-        v["id"].as_str().unwrap(),
-        Duration::from_secs(15),
-    )
-    .await;
-    assert_eq!(sweep["status"], "done", "{sweep}");
+    finish_job(&app, "/api/sweeps", short_sweep(), Duration::from_secs(15)).await;
     let (s, ident) = call(&app, "POST", "/api/identify", None, Some(json!({}))).await;
     assert_eq!(s, StatusCode::OK, "{ident}");
     let params_id = ident["params_id"].as_str().unwrap().to_owned();
@@ -200,8 +165,7 @@ async fn identified_motor_constants_set_the_default_b0_of_a_speed_test() {
     let _turn = ONE_AT_A_TIME.lock().await;
     let dir = tempfile::tempdir().unwrap();
     let st = state(dir.path());
-    ready(&st).await;
-    let app = thrustlab::app(st.clone());
+    let app = ready_app(&st).await;
     let rig_b0 = st.info().b0;
     // An identified set as `POST /api/identify` stores it, with the motor's constants (as a
     // dynamic fit of the sweep's transients gives them): J 30 % above the virtual rig's, so
@@ -241,8 +205,8 @@ async fn identified_motor_constants_set_the_default_b0_of_a_speed_test() {
     );
     assert_eq!(r["b0_default"].as_f64().unwrap(), used);
     // It still tracks: b0 30 % low is well within what the observer absorbs.
-    let last = r["speed_rpm"].as_array().unwrap().last().unwrap();
-    assert!((last.as_f64().unwrap() - 3000.0).abs() < 40.0, "{last}");
+    let last = last_of(&r, "speed_rpm");
+    assert!((last - 3000.0).abs() < 40.0, "{last}");
 
     // A b0 in the request wins, and the result says so.
     let r = short_adrc_step(&app, json!({"b0": 1234.5})).await;

@@ -7,16 +7,13 @@ mod api_common;
 use std::time::Duration;
 
 use api_common::*;
-use axum::http::StatusCode;
 use serde_json::json;
 
 #[tokio::test]
 async fn a_sweep_to_a_high_duty_ends_without_a_cutoff() {
     let dir = tempfile::tempdir().unwrap();
     let st = state(dir.path());
-    ready(&st).await;
-    let app = thrustlab::app(st.clone());
-    arm(&app, ALICE).await;
+    let app = armed_app(&st).await;
     // Record the telemetry of the whole sweep.
     let mut telemetry = st.rig.subscribe();
     let (stop, mut stopped) = tokio::sync::oneshot::channel::<()>();
@@ -37,10 +34,8 @@ async fn a_sweep_to_a_high_duty_ends_without_a_cutoff() {
     // The web page's plan shape, ending at 90 % duty (no slew in the plan).
     let plan = json!({"prop": "15x8", "plan": {"kind": "steps", "from": 0.5, "to": 0.9,
         "count": 2, "settle_s": 0.6, "measure_s": 0.1}});
-    let (s, v) = call(&app, "POST", "/api/sweeps", Some(ALICE), Some(plan)).await;
-    assert_eq!(s, StatusCode::ACCEPTED, "{v}");
-    let id = v["id"].as_str().unwrap().to_owned();
-    let job = wait_job(&app, "/api/sweeps", &id, Duration::from_secs(30)).await;
+    let job = run_job(&app, "/api/sweeps", plan, Duration::from_secs(30)).await;
+    let id = job["id"].as_str().unwrap();
     // Half a second more at zero duty: a cutoff as the motor spins down would show here.
     tokio::time::sleep(Duration::from_millis(500)).await;
     let _ = stop.send(());
@@ -73,7 +68,7 @@ async fn a_sweep_to_a_high_duty_ends_without_a_cutoff() {
     assert!(input_a < limit_a, "peak input current {input_a} A");
     // The run left stand-driver's run files, which identify imports: one point per step,
     // on the preset's F = C_th n² (6.9225e-7 N/rpm²) within 5 %.
-    let rig_dir = dir.path().join("runs").join(&id).join("rig");
+    let rig_dir = dir.path().join("runs").join(id).join("rig");
     let ds = identify::import::load(&rig_dir, &identify::import::ImportOptions::default())
         .unwrap_or_else(|e| panic!("{}: {e}", rig_dir.display()));
     assert_eq!(ds.points.len(), 2, "{:?}", ds.points);
@@ -83,13 +78,5 @@ async fn a_sweep_to_a_high_duty_ends_without_a_cutoff() {
         assert!((f - 6.9225e-7 * n * n).abs() / f < 0.05, "{n} r/min, {f} N");
     }
     // A second sweep may start at once.
-    let (s, v) = call(
-        &app,
-        "POST",
-        "/api/sweeps",
-        Some(ALICE),
-        Some(short_sweep()),
-    )
-    .await;
-    assert_eq!(s, StatusCode::ACCEPTED, "{v}");
+    start_job(&app, "/api/sweeps", short_sweep()).await;
 }

@@ -60,16 +60,8 @@ async fn consume(addr: SocketAddr, session: String, for_s: f64) -> Tally {
 async fn speed_test(app: &axum::Router, hold_s: f64) -> (f64, f64) {
     let body = json!({"step": {"from_rpm": 2000.0, "to_rpm": 4000.0, "hold_s": hold_s, "pre_s": 0.5},
         "rate_hz": 500.0});
-    let (_, v) = call(app, "POST", "/api/speed-tests", Some(ALICE), Some(body)).await;
-    let id = v["id"].as_str().unwrap().to_owned();
-    let job = wait_job(
-        app,
-        "/api/speed-tests",
-        &id,
-        Duration::from_secs_f64(hold_s + 20.0),
-    )
-    .await;
-    assert_eq!(job["status"], "done", "{job}");
+    let timeout = Duration::from_secs_f64(hold_s + 20.0);
+    let job = finish_job(app, "/api/speed-tests", body, timeout).await;
     let r = &job["result"];
     (
         r["rate_hz"].as_f64().unwrap(),

@@ -12,14 +12,26 @@ fn sim(args: &[&str]) -> std::process::Output {
         .expect("the binary runs")
 }
 
-fn json(args: &[&str]) -> Value {
+/// `sim`, asserting that it succeeded.
+fn sim_ok(args: &[&str]) -> std::process::Output {
     let out = sim(args);
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    serde_json::from_slice(&out.stdout).expect("valid JSON")
+    out
+}
+
+/// `sim`, asserting that it failed; its stderr.
+fn sim_err(args: &[&str]) -> String {
+    let out = sim(args);
+    assert!(!out.status.success());
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn json(args: &[&str]) -> Value {
+    serde_json::from_slice(&sim_ok(args).stdout).expect("valid JSON")
 }
 
 #[test]
@@ -45,7 +57,7 @@ fn csv_and_plots_are_written() {
     let dir = tempfile::tempdir().expect("tempdir");
     let csv = dir.path().join("case1.csv");
     let plots = dir.path().join("plots");
-    let out = sim(&[
+    sim_ok(&[
         "--scenario",
         "case1",
         "--controller",
@@ -55,11 +67,6 @@ fn csv_and_plots_are_written() {
         "--plot",
         plots.to_str().expect("utf-8"),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let text = std::fs::read_to_string(&csv).expect("csv written");
     let header = text.lines().next().expect("header");
     assert!(
@@ -85,7 +92,7 @@ fn csv_and_plots_are_written() {
 
 #[test]
 fn monte_carlo_json_reports_fractions_and_percentiles() {
-    let v = json(&[
+    let args = [
         "--scenario",
         "case1",
         "--monte-carlo",
@@ -93,7 +100,8 @@ fn monte_carlo_json_reports_fractions_and_percentiles() {
         "--seed",
         "3",
         "--json",
-    ]);
+    ];
+    let v = json(&args);
     assert_eq!(v["runs"], 8);
     let f = v["adrc"]["converged_fraction"].as_f64().expect("number");
     assert!((0.0..=1.0).contains(&f));
@@ -101,16 +109,7 @@ fn monte_carlo_json_reports_fractions_and_percentiles() {
     let p = &v["pid"]["max_abs_error_m"];
     assert!(p["p5"].as_f64().expect("p5") <= p["p95"].as_f64().expect("p95"));
     // Same seed, same numbers.
-    let w = json(&[
-        "--scenario",
-        "case1",
-        "--monte-carlo",
-        "8",
-        "--seed",
-        "3",
-        "--json",
-    ]);
-    assert_eq!(v, w);
+    assert_eq!(v, json(&args));
 }
 
 #[test]
@@ -143,9 +142,7 @@ shape = "one_minus_cos"
 
 #[test]
 fn bad_input_gives_an_error_not_a_panic() {
-    let out = sim(&["--scenario", "/nonexistent/x.toml"]);
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = sim_err(&["--scenario", "/nonexistent/x.toml"]);
     assert!(
         err.contains("/nonexistent/x.toml") && !err.contains("panicked"),
         "{err}"
@@ -153,9 +150,8 @@ fn bad_input_gives_an_error_not_a_panic() {
     let dir = tempfile::tempdir().expect("tempdir");
     let bad = dir.path().join("bad.json");
     std::fs::write(&bad, "{\"name\": 3}").expect("write");
-    let out = sim(&["--scenario", bad.to_str().expect("utf-8")]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot parse"));
+    let err = sim_err(&["--scenario", bad.to_str().expect("utf-8")]);
+    assert!(err.contains("cannot parse"), "{err}");
 }
 
 #[test]
@@ -173,7 +169,7 @@ fn monte_carlo_varies_any_named_parameter() {
     ]);
     assert_eq!(v["varied"][0], "mass ±10 % uniform");
     assert_eq!(v["adrc"]["converged_fraction"], 1.0);
-    let out = sim(&[
+    let err = sim_err(&[
         "--scenario",
         "case1",
         "--monte-carlo",
@@ -181,8 +177,7 @@ fn monte_carlo_varies_any_named_parameter() {
         "--vary",
         "wingspan=0.1",
     ]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown parameter `wingspan`"));
+    assert!(err.contains("unknown parameter `wingspan`"), "{err}");
 }
 
 #[test]
@@ -214,7 +209,6 @@ fn identified_parameters_replace_the_propeller() {
     assert_ne!(a, b, "the identified propeller must change the run");
     assert!(with["adrc"]["max_abs_error_m"].as_f64().expect("number") < 1.0);
     std::fs::write(&path, "{\"propeller\": 1}").expect("write");
-    let out = sim(&["--scenario", "case2", "--params", p]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("params.json"));
+    let err = sim_err(&["--scenario", "case2", "--params", p]);
+    assert!(err.contains("params.json"), "{err}");
 }

@@ -103,37 +103,50 @@ fn wait_output(child: Child) -> Output {
     child.wait_with_output().expect("wait")
 }
 
-#[test]
-fn sweep_over_ptys_matches_the_truth() {
-    let (mut rig_child, rig, esc, truth) = virtual_rig(5);
-    let dir = tempfile::tempdir().expect("tempdir");
-    let out = dir.path().join("run");
-    let result = thrustlab()
-        .args([
-            "sweep",
-            "--prop",
-            "15x8",
-            "--arm",
-            "--values",
-            "0.25,0.45,0.65",
-        ])
-        .args(["--settle", "0.6", "--measure", "0.5"])
-        .arg("--rig")
-        .arg(format!("pty:{rig}"))
-        .arg("--esc")
-        .arg(format!("pty:{esc}"))
-        .arg("--out")
-        .arg(&out)
-        .stdin(Stdio::null())
-        .output()
-        .expect("run sweep");
-    let _ = rig_child.kill();
-    let _ = rig_child.wait();
+fn assert_success(result: &Output) {
     assert!(
         result.status.success(),
         "{}",
         String::from_utf8_lossy(&result.stderr)
     );
+}
+
+/// A temporary directory and the run folder `run` in it (not created).
+fn run_dir() -> (tempfile::TempDir, std::path::PathBuf) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("run");
+    (dir, out)
+}
+
+/// An armed `thrustlab sweep` over the ptys of a [`virtual_rig`] into `out`, with the
+/// plan's flags `plan` (separated by spaces).
+fn pty_sweep(rig: &str, esc: &str, out: &Path, plan: &str) -> Command {
+    let mut c = thrustlab();
+    c.args(["sweep", "--prop", "15x8", "--arm"])
+        .args(plan.split_whitespace())
+        .arg("--rig")
+        .arg(format!("pty:{rig}"))
+        .arg("--esc")
+        .arg(format!("pty:{esc}"))
+        .arg("--out")
+        .arg(out)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    c
+}
+
+#[test]
+fn sweep_over_ptys_matches_the_truth() {
+    let (mut rig_child, rig, esc, truth) = virtual_rig(5);
+    let (_dir, out) = run_dir();
+    let plan = "--values 0.25,0.45,0.65 --settle 0.6 --measure 0.5";
+    let result = pty_sweep(&rig, &esc, &out, plan)
+        .output()
+        .expect("run sweep");
+    let _ = rig_child.kill();
+    let _ = rig_child.wait();
+    assert_success(&result);
 
     let c_th = truth["c_th_n_per_rpm2"].as_f64().expect("c_th");
     let sigma = truth["thrust_noise_n"].as_f64().expect("noise");
@@ -167,22 +180,9 @@ fn sweep_over_ptys_matches_the_truth() {
 #[test]
 fn killing_the_virtual_rig_mid_sweep_reports_link_lost() {
     let (mut rig_child, rig, esc, _) = virtual_rig(6);
-    let dir = tempfile::tempdir().expect("tempdir");
-    let out = dir.path().join("run");
-    let sweep = thrustlab()
-        .args([
-            "sweep", "--prop", "15x8", "--arm", "--from", "0.2", "--to", "0.5",
-        ])
-        .args(["--count", "6", "--settle", "0.4", "--measure", "0.4"])
-        .arg("--rig")
-        .arg(format!("pty:{rig}"))
-        .arg("--esc")
-        .arg(format!("pty:{esc}"))
-        .arg("--out")
-        .arg(&out)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
+    let (_dir, out) = run_dir();
+    let plan = "--from 0.2 --to 0.5 --count 6 --settle 0.4 --measure 0.4";
+    let sweep = pty_sweep(&rig, &esc, &out, plan)
         .spawn()
         .expect("start sweep");
     let summary = out.join("summary.csv");
@@ -215,30 +215,31 @@ fn in_process_sweep(out: &Path, extra: &[&str]) -> Command {
     c
 }
 
-#[test]
-fn in_process_virtual_rig_by_default() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let out = dir.path().join("run");
-    let result = in_process_sweep(
-        &out,
+/// [`in_process_sweep`], armed, of the duties `values` (comma-separated), each held for
+/// `settle` then `measure` seconds.
+fn armed_list_sweep(out: &Path, values: &str, settle: &str, measure: &str) -> Command {
+    in_process_sweep(
+        out,
         &[
             "--arm",
             "--values",
-            "0.3,0.5",
+            values,
             "--settle",
-            "0.3",
+            settle,
             "--measure",
-            "0.3",
-            "--up-down",
+            measure,
         ],
     )
-    .output()
-    .expect("run");
-    assert!(
-        result.status.success(),
-        "{}",
-        String::from_utf8_lossy(&result.stderr)
-    );
+}
+
+#[test]
+fn in_process_virtual_rig_by_default() {
+    let (_dir, out) = run_dir();
+    let result = armed_list_sweep(&out, "0.3,0.5", "0.3", "0.3")
+        .arg("--up-down")
+        .output()
+        .expect("run");
+    assert_success(&result);
     let (header, rows) = read_csv(&out.join("summary.csv"));
     let dir_i = column(&header, "Direction");
     let dirs: Vec<&str> = rows.iter().map(|r| r[dir_i].as_str()).collect();
@@ -252,8 +253,7 @@ fn in_process_virtual_rig_by_default() {
 
 #[test]
 fn refuses_to_arm_without_a_terminal_or_flag() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let out = dir.path().join("run");
+    let (_dir, out) = run_dir();
     let result = in_process_sweep(&out, &["--values", "0.3"])
         .output()
         .expect("run");
@@ -265,23 +265,11 @@ fn refuses_to_arm_without_a_terminal_or_flag() {
 
 #[test]
 fn tight_current_limit_cuts_off_with_exit_code_2() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let out = dir.path().join("run");
-    let result = in_process_sweep(
-        &out,
-        &[
-            "--arm",
-            "--values",
-            "0.3,0.6",
-            "--settle",
-            "0.3",
-            "--measure",
-            "0.3",
-        ],
-    )
-    .args(["--max-current", "8", "--slew", "0.25"])
-    .output()
-    .expect("run");
+    let (_dir, out) = run_dir();
+    let result = armed_list_sweep(&out, "0.3,0.6", "0.3", "0.3")
+        .args(["--max-current", "8", "--slew", "0.25"])
+        .output()
+        .expect("run");
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert_eq!(result.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("over current"), "{stderr}");
@@ -295,22 +283,10 @@ fn tight_current_limit_cuts_off_with_exit_code_2() {
 
 #[test]
 fn sigint_stops_the_motor_and_reports_aborted() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let out = dir.path().join("run");
-    let child = in_process_sweep(
-        &out,
-        &[
-            "--arm",
-            "--values",
-            "0.3,0.3,0.3,0.3",
-            "--settle",
-            "0.5",
-            "--measure",
-            "0.5",
-        ],
-    )
-    .spawn()
-    .expect("start");
+    let (_dir, out) = run_dir();
+    let child = armed_list_sweep(&out, "0.3,0.3,0.3,0.3", "0.5", "0.5")
+        .spawn()
+        .expect("start");
     let raw = out.join("raw.csv");
     wait_until("samples", Duration::from_secs(20), || lines_in(&raw) > 300);
     let status = Command::new("kill")
@@ -327,22 +303,10 @@ fn sigint_stops_the_motor_and_reports_aborted() {
 
 #[test]
 fn sigkill_of_the_sweep_leaves_a_readable_raw_csv() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let out = dir.path().join("run");
-    let mut child = in_process_sweep(
-        &out,
-        &[
-            "--arm",
-            "--values",
-            "0.3,0.4,0.5",
-            "--settle",
-            "1",
-            "--measure",
-            "1",
-        ],
-    )
-    .spawn()
-    .expect("start");
+    let (_dir, out) = run_dir();
+    let mut child = armed_list_sweep(&out, "0.3,0.4,0.5", "1", "1")
+        .spawn()
+        .expect("start");
     let raw = out.join("raw.csv");
     wait_until("samples", Duration::from_secs(20), || lines_in(&raw) > 700);
     child.kill().expect("SIGKILL");
@@ -368,11 +332,7 @@ fn plan_file_with_flag_overrides() {
         .arg(&plan)
         .output()
         .expect("run");
-    assert!(
-        result.status.success(),
-        "{}",
-        String::from_utf8_lossy(&result.stderr)
-    );
+    assert_success(&result);
     let meta = run_json(&out);
     assert_eq!(meta["plan"]["kind"], "list");
     assert_eq!(meta["plan"]["settle_s"], 0.3, "the flag overrides the file");

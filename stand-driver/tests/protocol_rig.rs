@@ -402,41 +402,21 @@ fn device_side_reads_requests_from_a_stream() {
     );
 }
 
-fn arb_sample() -> impl Strategy<Value = RigSample> {
-    (
-        any::<u32>(),
-        0u64..999_999_999_999,
-        -9999.0..9999.0f64,
-        -999.0..999.0f64,
-        0.0..999_999.0f64,
-        0.0..999.0f64,
-        -999.0..999.0f64,
-        -99.0..999.0f64,
-        0.0..9999.0f64,
-    )
-        .prop_map(
-            |(
-                seq,
-                t_us,
-                thrust_n,
-                torque_nm,
-                speed_rpm,
-                voltage_v,
-                current_a,
-                temperature_c,
-                vibration_m_s2,
-            )| RigSample {
-                seq,
-                t_us,
-                thrust_n,
-                torque_nm,
-                speed_rpm,
-                voltage_v,
-                current_a,
-                temperature_c,
-                vibration_m_s2,
-            },
-        )
+prop_compose! {
+    fn arb_sample()(
+        seq in any::<u32>(),
+        t_us in 0u64..999_999_999_999,
+        thrust_n in -9999.0..9999.0f64,
+        torque_nm in -999.0..999.0f64,
+        speed_rpm in 0.0..999_999.0f64,
+        voltage_v in 0.0..999.0f64,
+        current_a in -999.0..999.0f64,
+        temperature_c in -99.0..999.0f64,
+        vibration_m_s2 in 0.0..9999.0f64,
+    ) -> RigSample {
+        RigSample { seq, t_us, thrust_n, torque_nm, speed_rpm, voltage_v, current_a,
+            temperature_c, vibration_m_s2 }
+    }
 }
 
 proptest! {

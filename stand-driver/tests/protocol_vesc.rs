@@ -519,43 +519,25 @@ fn truncated(orig: f64, decoded: f64, scale: f64) -> bool {
 
 fn values_match(orig: &Values, d: &Values, mask: u32) -> Result<(), TestCaseError> {
     let f = |bit: u32| mask & bit != 0;
-    let checks: [(u32, f64, f64, f64); 16] = [
-        (fields::TEMP_FET, orig.temp_fet_c, d.temp_fet_c, 10.0),
-        (fields::TEMP_MOTOR, orig.temp_motor_c, d.temp_motor_c, 10.0),
-        (
-            fields::AVG_MOTOR_CURRENT,
-            orig.avg_motor_current_a,
-            d.avg_motor_current_a,
-            100.0,
-        ),
-        (
-            fields::AVG_INPUT_CURRENT,
-            orig.avg_input_current_a,
-            d.avg_input_current_a,
-            100.0,
-        ),
-        (fields::AVG_ID, orig.avg_id_a, d.avg_id_a, 100.0),
-        (fields::AVG_IQ, orig.avg_iq_a, d.avg_iq_a, 100.0),
-        (fields::DUTY, orig.duty, d.duty, 1000.0),
-        (fields::V_IN, orig.v_in_v, d.v_in_v, 10.0),
-        (fields::AMP_HOURS, orig.amp_hours, d.amp_hours, 1e4),
-        (
-            fields::AMP_HOURS_CHARGED,
-            orig.amp_hours_charged,
-            d.amp_hours_charged,
-            1e4,
-        ),
-        (fields::WATT_HOURS, orig.watt_hours, d.watt_hours, 1e4),
-        (
-            fields::WATT_HOURS_CHARGED,
-            orig.watt_hours_charged,
-            d.watt_hours_charged,
-            1e4,
-        ),
-        (fields::PID_POS, orig.pid_pos_deg, d.pid_pos_deg, 1e6),
-        (fields::AVG_VD, orig.avg_vd_v, d.avg_vd_v, 1000.0),
-        (fields::AVG_VQ, orig.avg_vq_v, d.avg_vq_v, 1000.0),
-        (fields::TEMP_MOS, orig.temp_mos_c[1], d.temp_mos_c[1], 10.0),
+    // (mask bit, the field as sent, as decoded, its scale on the wire)
+    let field = |bit: u32, get: fn(&Values) -> f64, scale: f64| (bit, get(orig), get(d), scale);
+    let checks: [_; 16] = [
+        field(fields::TEMP_FET, |v| v.temp_fet_c, 10.0),
+        field(fields::TEMP_MOTOR, |v| v.temp_motor_c, 10.0),
+        field(fields::AVG_MOTOR_CURRENT, |v| v.avg_motor_current_a, 100.0),
+        field(fields::AVG_INPUT_CURRENT, |v| v.avg_input_current_a, 100.0),
+        field(fields::AVG_ID, |v| v.avg_id_a, 100.0),
+        field(fields::AVG_IQ, |v| v.avg_iq_a, 100.0),
+        field(fields::DUTY, |v| v.duty, 1000.0),
+        field(fields::V_IN, |v| v.v_in_v, 10.0),
+        field(fields::AMP_HOURS, |v| v.amp_hours, 1e4),
+        field(fields::AMP_HOURS_CHARGED, |v| v.amp_hours_charged, 1e4),
+        field(fields::WATT_HOURS, |v| v.watt_hours, 1e4),
+        field(fields::WATT_HOURS_CHARGED, |v| v.watt_hours_charged, 1e4),
+        field(fields::PID_POS, |v| v.pid_pos_deg, 1e6),
+        field(fields::AVG_VD, |v| v.avg_vd_v, 1000.0),
+        field(fields::AVG_VQ, |v| v.avg_vq_v, 1000.0),
+        field(fields::TEMP_MOS, |v| v.temp_mos_c[1], 10.0),
     ];
     for (bit, o, dv, scale) in checks {
         if f(bit) {

@@ -10,10 +10,10 @@ use std::time::Duration;
 use stand_driver::protocol::vesc::Command;
 use stand_driver::runfile::{RAW_FILE, RunWriter, SUMMARY_FILE};
 use stand_driver::safety::{CutoffReason, Limits};
-use stand_driver::sim::VirtualRig;
+use stand_driver::sim::{Rig, VirtualRig};
 use stand_driver::sweep::engine::{Arming, Outcome, Progress, SweepConfig, SweepError, run_sweep};
 use stand_driver::sweep::plan::{Shape, SweepPlan};
-use sweep_support::{Proxy, stand_for};
+use sweep_support::{Proxy, stand_for, sweep_armed};
 
 fn short_plan(values: Vec<f64>) -> SweepPlan {
     SweepPlan {
@@ -201,16 +201,7 @@ async fn each_cutoff_trips_the_sweep() {
         let rig = VirtualRig::preset("15x8", 10 + i as u64).unwrap();
         let mut stand = stand_for(&rig);
         let cfg = SweepConfig::new(short_plan(vec![0.6, 0.6]), limits);
-        let report = run_sweep(
-            &mut stand,
-            &cfg,
-            Arming::Confirmed,
-            None,
-            &mut |_| {},
-            std::future::pending(),
-        )
-        .await
-        .unwrap();
+        let report = sweep_armed(&mut stand, &cfg).await.unwrap();
         match &report.outcome {
             Outcome::CutOff { cutoff } => {
                 assert_eq!(cutoff.reason, reason, "{cutoff}");
@@ -276,16 +267,7 @@ async fn silent_rig_trips_link_silence() {
     let cfg = SweepConfig::new(short_plan(vec![0.3, 0.3, 0.3]), Limits::default());
     // The board stops talking but the link stays open (a hung microcontroller).
     let mute = board.mute_after(Duration::from_millis(900));
-    let report = run_sweep(
-        &mut stand,
-        &cfg,
-        Arming::Confirmed,
-        None,
-        &mut |_| {},
-        std::future::pending(),
-    )
-    .await
-    .unwrap();
+    let report = sweep_armed(&mut stand, &cfg).await.unwrap();
     mute.await.unwrap();
     match &report.outcome {
         Outcome::LinkLost { link, message } => {
@@ -305,16 +287,7 @@ async fn silent_host_lets_the_esc_time_out_and_the_engine_reports_the_esc_link()
     let cfg = SweepConfig::new(short_plan(vec![0.4, 0.4, 0.4]), Limits::default());
     // Host → ESC bytes stop arriving (a broken TX wire): no heartbeat, no polls answered.
     let mute = esc.mute_upstream_after(Duration::from_millis(900));
-    let report = run_sweep(
-        &mut stand,
-        &cfg,
-        Arming::Confirmed,
-        None,
-        &mut |_| {},
-        std::future::pending(),
-    )
-    .await
-    .unwrap();
+    let report = sweep_armed(&mut stand, &cfg).await.unwrap();
     mute.await.unwrap();
     assert!(
         matches!(&report.outcome, Outcome::LinkLost { link, .. } if link == "esc"),
@@ -345,16 +318,7 @@ async fn pwm_rig_sweeps_in_microseconds_and_ends_disarmed() {
         ..short_plan(vec![1300.0, 1500.0])
     };
     let cfg = SweepConfig::new(plan, Limits::default());
-    let report = run_sweep(
-        &mut stand,
-        &cfg,
-        Arming::Confirmed,
-        None,
-        &mut |_| {},
-        std::future::pending(),
-    )
-    .await
-    .unwrap();
+    let report = sweep_armed(&mut stand, &cfg).await.unwrap();
     assert_eq!(report.outcome, Outcome::Completed, "{:?}", report.outcome);
     assert_eq!(report.steps.len(), 2);
     for s in &report.steps {
@@ -370,15 +334,8 @@ async fn pwm_rig_sweeps_in_microseconds_and_ends_disarmed() {
     }
     assert!(report.steps[1].thrust_n() > report.steps[0].thrust_n());
     // Stopped by the board: 1000 µs and disarmed.
-    let mut stopped = false;
-    for _ in 0..100 {
-        if rig.with_rig(|r| !r.board().armed() && r.board().throttle_us() <= 1000.0) {
-            stopped = true;
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(10)).await;
-    }
-    assert!(stopped);
+    let stopped = |r: &Rig| !r.board().armed() && r.board().throttle_us() <= 1000.0;
+    assert!(sweep_support::eventually(&rig, stopped).await);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -389,15 +346,7 @@ async fn a_plan_in_the_wrong_unit_is_refused() {
         unit: stand_driver::sweep::plan::CommandUnit::ThrottleUs,
         ..short_plan(vec![1300.0])
     };
-    let r = run_sweep(
-        &mut stand,
-        &SweepConfig::new(plan, Limits::default()),
-        Arming::Confirmed,
-        None,
-        &mut |_| {},
-        std::future::pending(),
-    )
-    .await;
+    let r = sweep_armed(&mut stand, &SweepConfig::new(plan, Limits::default())).await;
     assert!(matches!(r, Err(SweepError::WrongUnit { .. })), "{r:?}");
 }
 

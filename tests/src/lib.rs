@@ -74,6 +74,21 @@ impl TestServer {
     }
 }
 
+/// Runs `test` in a fresh headless browser against a fresh [`TestServer`], then closes the
+/// browser whatever the outcome. Passes at once where no browser is installed (see
+/// [`Browser::start`]).
+pub async fn browser_test(
+    test: impl AsyncFnOnce(&Browser, &TestServer) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let Some(browser) = Browser::start().await? else {
+        return Ok(());
+    };
+    let server = TestServer::start().await?;
+    let result = test(&browser, &server).await;
+    browser.finish().await;
+    result
+}
+
 impl Drop for TestServer {
     fn drop(&mut self) {
         self.task.abort();
@@ -388,12 +403,18 @@ impl Browser {
             .wait_for("#arm-dialog[open] #arm-confirm", Duration::from_secs(5))
             .await?;
         confirm.click().await?;
-        self.wait_js(
-            "return document.getElementById('rig-status').textContent === 'armed';",
-            Duration::from_secs(10),
-        )
-        .await
-        .context("the rig did not report armed after confirming the dialog")
+        self.wait_status("armed", Duration::from_secs(10))
+            .await
+            .context("the rig did not report armed after confirming the dialog")
+    }
+
+    /// Waits until the status bar shows `status` (`armed`, `disarmed`, `CUT OFF`).
+    pub async fn wait_status(&self, status: &str, timeout: Duration) -> anyhow::Result<()> {
+        let js = format!(
+            "return document.getElementById('rig-status').textContent === {};",
+            json!(status)
+        );
+        self.wait_js(&js, timeout).await
     }
 
     /// Saves a PNG screenshot with the element matching `css` scrolled into view as

@@ -3,16 +3,12 @@
 
 use std::time::Duration;
 
-use thrustlab_tests::{Browser, TestServer};
+use thrustlab_tests::browser_test;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_case1_simulation_of_both_controllers_runs_from_the_altitude_page() -> anyhow::Result<()>
 {
-    let Some(browser) = Browser::start().await? else {
-        return Ok(());
-    };
-    let server = TestServer::start().await?;
-    let result = async {
+    browser_test(async |browser, server| {
         browser.open(&server.url("/altitude")).await?;
         browser.select("#scenario", "case1").await?;
         browser.select("#controller", "both").await?;
@@ -75,8 +71,6 @@ async fn a_case1_simulation_of_both_controllers_runs_from_the_altitude_page() ->
             .await?;
         assert!(browser.js_errors().await?.is_empty());
         anyhow::Ok(())
-    }
-    .await;
-    browser.finish().await;
-    result
+    })
+    .await
 }

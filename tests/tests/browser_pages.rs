@@ -4,15 +4,11 @@
 
 use std::time::Duration;
 
-use thrustlab_tests::{Browser, TestServer};
+use thrustlab_tests::browser_test;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_page_loads_without_script_errors() -> anyhow::Result<()> {
-    let Some(browser) = Browser::start().await? else {
-        return Ok(());
-    };
-    let server = TestServer::start().await?;
-    let result = async {
+    browser_test(async |browser, server| {
         for page in web::PAGES {
             let path = if page == "index" {
                 "/".to_owned()
@@ -62,19 +58,13 @@ async fn every_page_loads_without_script_errors() -> anyhow::Result<()> {
             browser.screenshot(page).await?;
         }
         anyhow::Ok(())
-    }
-    .await;
-    browser.finish().await;
-    result
+    })
+    .await
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_rig_page_plots_live_telemetry() -> anyhow::Result<()> {
-    let Some(browser) = Browser::start().await? else {
-        return Ok(());
-    };
-    let server = TestServer::start().await?;
-    let result = async {
+    browser_test(async |browser, server| {
         browser.open(&server.url("/rig")).await?;
         let first = browser
             .wait_chart("telemetry-chart", Duration::from_secs(10))
@@ -99,19 +89,13 @@ async fn the_rig_page_plots_live_telemetry() -> anyhow::Result<()> {
         assert!(thrust.is_finite());
         assert!(browser.js_errors().await?.is_empty());
         anyhow::Ok(())
-    }
-    .await;
-    browser.finish().await;
-    result
+    })
+    .await
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn pages_fit_a_phone_width_without_sideways_scrolling() -> anyhow::Result<()> {
-    let Some(browser) = Browser::start().await? else {
-        return Ok(());
-    };
-    let server = TestServer::start().await?;
-    let result = async {
+    browser_test(async |browser, server| {
         browser.client.set_window_size(420, 900).await?;
         for page in ["rig", "sweep", "speed", "altitude"] {
             browser.open(&server.url(&format!("/{page}"))).await?;
@@ -130,8 +114,6 @@ async fn pages_fit_a_phone_width_without_sideways_scrolling() -> anyhow::Result<
             browser.screenshot(&format!("{page}-narrow")).await?;
         }
         anyhow::Ok(())
-    }
-    .await;
-    browser.finish().await;
-    result
+    })
+    .await
 }

@@ -4,15 +4,11 @@
 use std::time::Duration;
 
 use serde_json::json;
-use thrustlab_tests::{Browser, TestServer};
+use thrustlab_tests::browser_test;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn estop_button_esc_and_space_stop_the_motor_and_latch_a_cutoff() -> anyhow::Result<()> {
-    let Some(browser) = Browser::start().await? else {
-        return Ok(());
-    };
-    let server = TestServer::start().await?;
-    let result = async {
+    browser_test(async |browser, server| {
         browser.open(&server.url("/rig")).await?;
         browser.arm_via_dialog().await?;
         browser.fill("#duty-input", "30").await?;
@@ -26,10 +22,7 @@ async fn estop_button_esc_and_space_stop_the_motor_and_latch_a_cutoff() -> anyho
 
         browser.click("#estop").await?;
         browser
-            .wait_js(
-                "return document.getElementById('rig-status').textContent === 'CUT OFF';",
-                Duration::from_secs(5),
-            )
+            .wait_status("CUT OFF", Duration::from_secs(5))
             .await?;
         let rig = browser.api_get("/api/rig").await?;
         assert_eq!(rig["duty"].as_f64(), Some(0.0), "{rig}");
@@ -42,17 +35,11 @@ async fn estop_button_esc_and_space_stop_the_motor_and_latch_a_cutoff() -> anyho
         // Clearing leaves it disarmed; Esc latches the cutoff again.
         browser.click("#clear").await?;
         browser
-            .wait_js(
-                "return document.getElementById('rig-status').textContent === 'disarmed';",
-                Duration::from_secs(5),
-            )
+            .wait_status("disarmed", Duration::from_secs(5))
             .await?;
         browser.press('\u{e00c}').await?;
         browser
-            .wait_js(
-                "return document.getElementById('rig-status').textContent === 'CUT OFF';",
-                Duration::from_secs(5),
-            )
+            .wait_status("CUT OFF", Duration::from_secs(5))
             .await?;
         let rig = browser.api_get("/api/rig").await?;
         assert!(rig["cutoff"].is_object(), "Esc latched a cutoff: {rig}");
@@ -60,33 +47,21 @@ async fn estop_button_esc_and_space_stop_the_motor_and_latch_a_cutoff() -> anyho
         // So does Space outside a text field.
         browser.click("#clear").await?;
         browser
-            .wait_js(
-                "return document.getElementById('rig-status').textContent === 'disarmed';",
-                Duration::from_secs(5),
-            )
+            .wait_status("disarmed", Duration::from_secs(5))
             .await?;
         browser.press(' ').await?;
         browser
-            .wait_js(
-                "return document.getElementById('rig-status').textContent === 'CUT OFF';",
-                Duration::from_secs(5),
-            )
+            .wait_status("CUT OFF", Duration::from_secs(5))
             .await?;
         assert!(browser.js_errors().await?.is_empty());
         anyhow::Ok(())
-    }
-    .await;
-    browser.finish().await;
-    result
+    })
+    .await
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_speed_step_test_runs_from_the_speed_page() -> anyhow::Result<()> {
-    let Some(browser) = Browser::start().await? else {
-        return Ok(());
-    };
-    let server = TestServer::start().await?;
-    let result = async {
+    browser_test(async |browser, server| {
         browser.open(&server.url("/speed")).await?;
         browser.arm_via_dialog().await?;
         browser.select("#controller-kind", "adrc").await?;
@@ -156,8 +131,6 @@ async fn a_speed_step_test_runs_from_the_speed_page() -> anyhow::Result<()> {
         assert_eq!(omega_o.as_deref(), Some("150"));
         assert!(browser.js_errors().await?.is_empty());
         anyhow::Ok(())
-    }
-    .await;
-    browser.finish().await;
-    result
+    })
+    .await
 }

@@ -3,14 +3,11 @@
 
 use std::time::Duration;
 
-use thrustlab_tests::{Browser, TestServer};
+use thrustlab_tests::browser_test;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_runs_page_links_a_sweeps_rig_files() -> anyhow::Result<()> {
-    let Some(browser) = Browser::start().await? else {
-        return Ok(());
-    };
-    let server = TestServer::start().await?;
+    browser_test(async |browser, server| {
     // A stored sweep as the server leaves it: steps.csv, run.json and the rig folder.
     let storage = thrustlab::storage::Storage::open(server.data.path())?;
     let files = [
@@ -39,7 +36,6 @@ async fn the_runs_page_links_a_sweeps_rig_files() -> anyhow::Result<()> {
     for f in ["raw.csv", "summary.csv", "run.json"] {
         std::fs::write(rig.join(f), format!("the {f} of the rig\n"))?;
     }
-    let result = async {
         browser.open(&server.url("/runs")).await?;
         browser
             .wait_for("#run-sweep-1 a[download]", Duration::from_secs(5))
@@ -70,8 +66,6 @@ async fn the_runs_page_links_a_sweeps_rig_files() -> anyhow::Result<()> {
         browser.screenshot("runs-rig-files").await?;
         assert!(browser.js_errors().await?.is_empty());
         anyhow::Ok(())
-    }
-    .await;
-    browser.finish().await;
-    result
+    })
+    .await
 }

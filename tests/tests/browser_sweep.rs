@@ -4,16 +4,12 @@
 
 use std::time::Duration;
 
-use thrustlab_tests::{Browser, TestServer};
+use thrustlab_tests::browser_test;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sweeps_of_both_propellers_are_fitted_side_by_side_on_the_identify_page()
 -> anyhow::Result<()> {
-    let Some(browser) = Browser::start().await? else {
-        return Ok(());
-    };
-    let server = TestServer::start().await?;
-    let result = async {
+    browser_test(async |browser, server| {
         browser.open(&server.url("/sweep")).await?;
         browser.arm_via_dialog().await?;
         browser.select("#prop", "15x8").await?;
@@ -146,8 +142,6 @@ async fn sweeps_of_both_propellers_are_fitted_side_by_side_on_the_identify_page(
         assert_eq!(runs, serde_json::json!([]), "the runs are gone");
         assert!(browser.js_errors().await?.is_empty());
         anyhow::Ok(())
-    }
-    .await;
-    browser.finish().await;
-    result
+    })
+    .await
 }

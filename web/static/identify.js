@@ -114,7 +114,10 @@
     const lines = [];
     if (m.error) lines.push(m.error);
     const refused = Array.isArray(m.not_identifiable) ? m.not_identifiable : [];
-    for (const n of refused) lines.push(`${n.symbol || n.parameter} refused: ${n.reason}`);
+    // Parameters refused for the same reason share a line ("J, B, T_f refused: ...").
+    const byReason = new Map();
+    for (const n of refused) byReason.set(n.reason, [...(byReason.get(n.reason) || []), n.symbol || n.parameter]);
+    for (const [reason, names] of byReason) lines.push(`${names.join(', ')} refused: ${reason}`);
     if (m.k_t_source && m.k_t_source.startsWith('K_e')) lines.push('K_t is taken equal to K_e (paper eq. 19)');
     if (lines.length === 0) return;
     const h = document.createElement('h3');

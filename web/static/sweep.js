@@ -82,7 +82,7 @@
     e.preventDefault();
     let body;
     try {
-      body = { prop: $('prop').value, plan: plan() };
+      body = { prop: $('prop').value, plan: plan(), unslewed: $('unslewed').checked };
     } catch (err) {
       TL.showError(err, 'sweep-status');
       return;

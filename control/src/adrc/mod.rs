@@ -25,7 +25,7 @@ pub use reference::ReferenceShaping;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{ControlError, positive};
+use crate::error::{ControlError, moved_output_limits, output_limits, positive};
 use eso::Eso;
 use reference::Shaper;
 
@@ -83,13 +83,7 @@ impl AdrcParams {
                 why: "must be finite and non-zero",
             });
         }
-        if self.u_min.is_nan() || self.u_max.is_nan() || self.u_min >= self.u_max {
-            return Err(ControlError::InvalidParameter {
-                name: "u_max",
-                value: self.u_max,
-                why: "must be greater than u_min",
-            });
-        }
+        output_limits(self.u_min, self.u_max)?;
         if let Some(r) = self.rate_limit {
             positive("rate_limit", r)?;
         }
@@ -161,8 +155,25 @@ impl<const N: usize> Core<N> {
     }
 }
 
+/// The methods [`Ladrc1`] and [`Ladrc2`] share word for word (each has `core` and `options`).
 macro_rules! ladrc_common {
     () => {
+        /// Builds the controller with the default options (current observer, raw reference).
+        pub fn new(params: AdrcParams) -> Result<Self, ControlError> {
+            Self::with_options(params, AdrcOptions::default())
+        }
+
+        /// Builds the controller with an observer form and reference shaping.
+        pub fn with_options(
+            params: AdrcParams,
+            options: AdrcOptions,
+        ) -> Result<Self, ControlError> {
+            Ok(Self {
+                core: Core::new(params, options)?,
+                options,
+            })
+        }
+
         /// The parameters it was built with.
         pub fn params(&self) -> &AdrcParams {
             &self.core.params
@@ -187,13 +198,7 @@ macro_rules! ladrc_common {
         /// is allowed and holds `u` there; NaN or `u_min > u_max` is rejected and the
         /// previous limits are kept.
         pub fn set_limits(&mut self, u_min: f64, u_max: f64) -> Result<(), ControlError> {
-            if u_min.is_nan() || u_max.is_nan() || u_min > u_max {
-                return Err(ControlError::InvalidParameter {
-                    name: "u_max",
-                    value: u_max,
-                    why: "must be at least u_min",
-                });
-            }
+            moved_output_limits(u_min, u_max)?;
             self.core.params.u_min = u_min;
             self.core.params.u_max = u_max;
             Ok(())
@@ -236,19 +241,6 @@ pub struct Ladrc1 {
 }
 
 impl Ladrc1 {
-    /// Builds the controller with the default options (current observer, raw reference).
-    pub fn new(params: AdrcParams) -> Result<Self, ControlError> {
-        Self::with_options(params, AdrcOptions::default())
-    }
-
-    /// Builds the controller with an observer form and reference shaping.
-    pub fn with_options(params: AdrcParams, options: AdrcOptions) -> Result<Self, ControlError> {
-        Ok(Self {
-            core: Core::new(params, options)?,
-            options,
-        })
-    }
-
     ladrc_common!();
 
     /// One sample with a known feed-forward `u_ff` added to the control law (the part of
@@ -268,19 +260,6 @@ pub struct Ladrc2 {
 }
 
 impl Ladrc2 {
-    /// Builds the controller with the default options (current observer, raw reference).
-    pub fn new(params: AdrcParams) -> Result<Self, ControlError> {
-        Self::with_options(params, AdrcOptions::default())
-    }
-
-    /// Builds the controller with an observer form and reference shaping.
-    pub fn with_options(params: AdrcParams, options: AdrcOptions) -> Result<Self, ControlError> {
-        Ok(Self {
-            core: Core::new(params, options)?,
-            options,
-        })
-    }
-
     ladrc_common!();
 
     /// One sample with a known feed-forward `u_ff` added to the control law (the part of

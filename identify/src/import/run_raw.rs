@@ -198,13 +198,45 @@ fn cut(rows: &[Row]) -> Transients {
     Transients::Steps { series, notes }
 }
 
+/// Largest departure of one sample interval from the median, as a fraction of it.
+const SPACING_TOLERANCE: f64 = 0.25;
+
+/// The part of `seg` up to its first sample interval that departs from the median interval
+/// by more than [`SPACING_TOLERANCE`] (a host loop that was late once), and that interval
+/// as a fraction of the median if there is one. The step fit needs equally spaced samples,
+/// and a step response is most informative at its start.
+fn regular_prefix(seg: &[Row]) -> (&[Row], Option<f64>) {
+    let mut dts: Vec<f64> = seg.windows(2).map(|w| w[1].t - w[0].t).collect();
+    let first_off = |median: f64, dts: &[f64]| {
+        dts.iter()
+            .position(|d| (d - median).abs() > SPACING_TOLERANCE * median)
+            .map(|k| (k, dts[k] / median))
+    };
+    let in_order = dts.clone();
+    dts.sort_by(f64::total_cmp);
+    let Some(&median) = dts.get(dts.len() / 2) else {
+        return (seg, None);
+    };
+    match first_off(median, &in_order) {
+        Some((k, ratio)) => (&seg[..=k], Some(ratio)),
+        None => (seg, None),
+    }
+}
+
 /// One transient, or why it cannot resolve the dynamics.
 fn transient(seg: &[Row]) -> Result<TimeSeries, String> {
     if seg.len() < 2 || seg[1].duty < MIN_DUTY || seg[0].duty < MIN_DUTY {
         return Err("the step releases or starts the ESC (no defined armature voltage)".to_owned());
     }
+    let (seg, irregular) = regular_prefix(seg);
     if seg.len() < 20 {
-        return Err(format!("only {} samples", seg.len()));
+        return Err(match irregular {
+            Some(r) => format!(
+                "only {} equally spaced samples before an interval {r:.1} times the usual one",
+                seg.len()
+            ),
+            None => format!("only {} samples", seg.len()),
+        });
     }
     let speed: Option<Vec<f64>> = seg.iter().map(|r| r.speed).collect();
     let Some(speed) = speed else {
@@ -213,14 +245,7 @@ fn transient(seg: &[Row]) -> Result<TimeSeries, String> {
     if speed[0] <= 0.0 {
         return Err("the step starts from rest, below the tachometer's range".to_owned());
     }
-    let dts: Vec<f64> = seg.windows(2).map(|w| w[1].t - w[0].t).collect();
-    let dt = (seg[seg.len() - 1].t - seg[0].t) / dts.len() as f64;
-    if dts.iter().any(|d| (d - dt).abs() > 0.25 * dt) {
-        return Err(format!(
-            "the samples are not equally spaced (mean period {:.3} ms)",
-            dt * 1e3
-        ));
-    }
+    let dt = (seg[seg.len() - 1].t - seg[0].t) / (seg.len() - 1) as f64;
     let tail = &speed[speed.len() * 9 / 10..];
     let w_end = tail.iter().sum::<f64>() / tail.len() as f64;
     let dw = w_end - speed[0];
@@ -293,6 +318,30 @@ mod tests {
         assert_eq!(s.t_s.len(), 1001);
         assert!((s.voltage_v[0] - 6.6).abs() < 1e-9 && (s.voltage_v[1] - 8.8).abs() < 1e-9);
         assert!(s.current_a.is_empty());
+    }
+
+    #[test]
+    fn a_late_sample_cuts_the_transient_there() {
+        let mut r = rows(|k| if k < 500 { 0.3 } else { 0.4 }, spin_up, 1500);
+        // The host loop was 3 ms late once, 300 samples into the step.
+        for row in &mut r[800..] {
+            row.t += 3e-3;
+        }
+        let Transients::Steps { series, .. } = cut(&r) else {
+            panic!("refused")
+        };
+        assert_eq!(series[0].t_s.len(), 301, "the step up to the late sample");
+        // Too early in the step to leave a usable response: refused, saying why.
+        for row in &mut r[505..] {
+            row.t += 3e-3;
+        }
+        let Transients::Refused(why) = cut(&r) else {
+            panic!("accepted")
+        };
+        assert!(
+            why.contains("equally spaced samples before an interval"),
+            "{why}"
+        );
     }
 
     #[test]

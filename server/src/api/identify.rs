@@ -410,7 +410,7 @@ fn identify_motor(dirs: &[(String, Option<PathBuf>)], root: &FsPath) -> MotorPar
             "not_identifiable".into(),
             report["not_identifiable"].clone(),
         );
-        params.insert("runs".into(), json!(report["runs"]));
+        params.insert("runs".into(), report["runs"].clone());
         Value::Object(params)
     });
     MotorPart { report, params }

@@ -136,7 +136,8 @@ pub async fn create_sweep(
     let st = state.clone();
     tokio::spawn(async move {
         let _turn = st.rig_queue.clone().lock_owned().await;
-        let (mut program, done) = match SweepProgram::new(req.plan.0.clone(), ctl.clone()) {
+        let plan = req.effective_plan();
+        let (mut program, done) = match SweepProgram::new(plan.clone(), ctl.clone()) {
             Ok(p) => p,
             Err(e) => {
                 ctl.finish(JobStatus::Failed, &format!("could not start: {e}"), None);
@@ -149,7 +150,7 @@ pub async fn create_sweep(
         // by a thread fed through a channel: the rig owner's loop never waits on the disk,
         // and a crash leaves what was measured.
         let run_dir = st.storage.root().join("runs").join(ctl.id());
-        let rig_files = rig_run_meta(&st, &prop, &req.plan.0, started).map(|meta| {
+        let rig_files = rig_run_meta(&st, &prop, &plan, started).map(|meta| {
             let writer = spawn_run_writer(run_dir.join("rig"), meta.clone()).map(|(tx, done)| {
                 program.stream_run_files(tx);
                 done

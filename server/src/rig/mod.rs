@@ -23,7 +23,6 @@ use futures::FutureExt;
 use futures::future::BoxFuture;
 use serde::Serialize;
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
-use tokio::time::MissedTickBehavior;
 
 pub use limits::{Cutoff, LimitCheck, Limits};
 
@@ -73,9 +72,10 @@ pub enum RigError {
 /// command and answers `sample` from that request's reply, waiting for it only if it is
 /// still on the wire.
 pub trait Stand: Send {
-    /// The newest sample (for a VESC: the GET_VALUES_SELECTIVE reply to the last command's
-    /// request, or a fresh request when none is in flight; plus the load cell).
-    fn sample(&mut self) -> BoxFuture<'_, Result<Sample, RigError>>;
+    /// The newest sample and when it was taken (for a VESC: the GET_VALUES_SELECTIVE reply
+    /// to the last command's request, taken when that request was sent, or a fresh request
+    /// when none is in flight; plus the load cell).
+    fn sample(&mut self) -> BoxFuture<'_, Result<(Instant, Sample), RigError>>;
     /// Commands `duty` (0..1) without waiting for an answer (for a VESC: SET_DUTY and the
     /// request for the next sample, in one write).
     fn command(&mut self, duty: f64) -> BoxFuture<'_, Result<(), RigError>>;
@@ -102,8 +102,9 @@ pub enum ProgramEnd {
 pub trait Program: Send {
     /// Cycle period wanted.
     fn period(&self) -> Duration;
-    /// Called every cycle with the newest sample and its time; returns the next duty, or
-    /// `None` when finished.
+    /// Called every cycle with the newest sample and the time it was taken (for a pipelined
+    /// stand, when the request that brought it was sent, right after the previous duty);
+    /// returns the next duty, or `None` when finished.
     fn step(&mut self, at: Instant, sample: &Sample) -> Option<f64>;
     /// Called once when the program ends, with the motor already commanded to zero.
     fn end(&mut self, end: ProgramEnd);
@@ -407,18 +408,56 @@ struct Owner {
     started: Instant,
 }
 
-fn ticker(period: Duration) -> tokio::time::Interval {
-    let mut t = tokio::time::interval(period);
-    // A late cycle keeps the grid: the next tick is the next one due (measured faster than
-    // `Delay`, which adds a full period after every late cycle).
-    t.set_missed_tick_behavior(MissedTickBehavior::Skip);
-    t
+/// The owner's clock: cycles on a fixed grid of times, slept to within a few tens of µs.
+/// tokio's timer rounds to whole milliseconds (up to 1 ms of jitter on a 4 ms cycle, which
+/// also makes the samples of a sweep unequally spaced), so the last stretch is a thread
+/// sleep: the owner has its thread to itself.
+#[derive(Debug)]
+struct Ticker {
+    period: Duration,
+    next: Instant,
+}
+
+/// Below this, the owner sleeps its thread rather than tokio's timer.
+const FINE_SLEEP: Duration = Duration::from_micros(1500);
+
+impl Ticker {
+    /// A grid of `period` whose first tick is now.
+    fn new(period: Duration) -> Self {
+        Self {
+            period,
+            next: Instant::now(),
+        }
+    }
+
+    /// Waits for the next tick. Cancel-safe (the grid advances only when a tick fires). A
+    /// cycle late by less than a period fires at once and keeps the grid; one later than
+    /// that drops the missed ticks (never a burst of back-to-back cycles).
+    async fn tick(&mut self) {
+        if let Some(coarse) = self.next.checked_sub(FINE_SLEEP)
+            && coarse > Instant::now()
+        {
+            tokio::time::sleep_until(coarse.into()).await;
+        }
+        let now = Instant::now();
+        if self.next > now {
+            std::thread::sleep(self.next - now);
+        }
+        let now = Instant::now();
+        self.next += self.period;
+        if self.next <= now {
+            let behind = now - self.next;
+            let period_ns = self.period.as_nanos().max(1);
+            let skipped = behind.as_nanos() / period_ns + 1;
+            self.next += self.period * u32::try_from(skipped).unwrap_or(u32::MAX);
+        }
+    }
 }
 
 impl Owner {
     async fn run(mut self, mut rx: mpsc::Receiver<Command>) {
         let mut period = self.period();
-        let mut tick = ticker(period);
+        let mut tick = Ticker::new(period);
         loop {
             tokio::select! {
                 biased;
@@ -441,7 +480,7 @@ impl Owner {
             }
             if self.period() != period {
                 period = self.period();
-                tick = ticker(period);
+                tick = Ticker::new(period);
             }
         }
     }
@@ -646,7 +685,7 @@ impl Owner {
         let r = AssertUnwindSafe(self.stand.sample()).catch_unwind().await;
         let now = Instant::now();
         match r {
-            Ok(Ok(s)) => {
+            Ok(Ok((taken, s))) => {
                 self.sample = s;
                 self.link_ok = true;
                 self.link_failures = 0;
@@ -656,7 +695,7 @@ impl Owner {
                     self.latch(c).await;
                 } else if let Some(p) = self.program.as_mut() {
                     let step =
-                        std::panic::catch_unwind(AssertUnwindSafe(|| p.program.step(now, &s)));
+                        std::panic::catch_unwind(AssertUnwindSafe(|| p.program.step(taken, &s)));
                     match step {
                         Ok(Some(d)) if self.armed => self.duty = d.clamp(0.0, 1.0),
                         Ok(Some(_)) => {}
@@ -767,11 +806,11 @@ mod tests {
     }
 
     impl Stand for Fake {
-        fn sample(&mut self) -> BoxFuture<'_, Result<Sample, RigError>> {
+        fn sample(&mut self) -> BoxFuture<'_, Result<(Instant, Sample), RigError>> {
             let r = if self.broken.load(Ordering::SeqCst) {
                 Err(RigError::Link("cable pulled".into()))
             } else {
-                Ok(*self.sample.lock().expect("lock"))
+                Ok((Instant::now(), *self.sample.lock().expect("lock")))
             };
             Box::pin(async move { r })
         }

@@ -92,6 +92,9 @@ pub struct LinkedStand {
     cycles: u32,
     /// GET_VALUES_SELECTIVE requests sent whose replies have not been collected.
     in_flight: u32,
+    /// When the newest of them was sent: the time its reply describes (the ESC samples on
+    /// receipt, a wire time later: 1.7 ms at 115200 baud, µs in process).
+    requested_at: Instant,
     slow: SlowReadings,
     /// Keeps the in-process virtual rig running (`None` on hardware).
     virtual_rig: Option<VirtualRig>,
@@ -121,6 +124,7 @@ impl LinkedStand {
             streaming: false,
             cycles: 0,
             in_flight: 0,
+            requested_at: Instant::now(),
             slow: SlowReadings::default(),
             virtual_rig,
         }
@@ -225,12 +229,16 @@ impl LinkedStand {
         Ok(newest)
     }
 
-    async fn read(&mut self) -> Result<Sample, RigError> {
+    async fn read(&mut self) -> Result<(Instant, Sample), RigError> {
         self.start_stream().await?;
+        let fresh = self.in_flight == 0;
+        if fresh || self.clients.esc.is_none() {
+            self.requested_at = Instant::now();
+        }
         let esc_values = self.esc_values().await?;
         self.drain_board().await?;
         let b = self.board.unwrap_or_default();
-        Ok(match esc_values {
+        let sample = match esc_values {
             Some(v) => Sample {
                 thrust_n: b.thrust_n,
                 torque_nm: b.torque_nm,
@@ -254,7 +262,8 @@ impl LinkedStand {
                 temperature_c: b.temperature_c,
                 esc_fault_code: 0,
             },
-        })
+        };
+        Ok((self.requested_at, sample))
     }
 
     async fn send(&mut self, duty: f64) -> Result<(), RigError> {
@@ -266,6 +275,7 @@ impl LinkedStand {
                     .await
                     .map_err(link)?;
                 self.in_flight += 1;
+                self.requested_at = Instant::now();
                 Ok(())
             }
             None => self
@@ -279,7 +289,7 @@ impl LinkedStand {
 }
 
 impl Stand for LinkedStand {
-    fn sample(&mut self) -> BoxFuture<'_, Result<Sample, RigError>> {
+    fn sample(&mut self) -> BoxFuture<'_, Result<(Instant, Sample), RigError>> {
         Box::pin(self.read())
     }
 

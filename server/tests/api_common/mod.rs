@@ -125,6 +125,59 @@ pub async fn arm(app: &Router, session: &str) {
     assert_eq!(status, StatusCode::OK, "{v}");
 }
 
+/// The app on `st` once its rig has answered (see [`ready`]).
+pub async fn ready_app(st: &AppState) -> Router {
+    ready(st).await;
+    thrustlab::app(st.clone())
+}
+
+/// The app on `st`, its rig answering and armed by ALICE.
+pub async fn armed_app(st: &AppState) -> Router {
+    let app = ready_app(st).await;
+    arm(&app, ALICE).await;
+    app
+}
+
+/// `POST /api/rig/duty` for `session`.
+pub async fn set_duty(app: &Router, session: &str, duty: f64) -> (StatusCode, Value) {
+    call(
+        app,
+        "POST",
+        "/api/rig/duty",
+        Some(session),
+        Some(serde_json::json!({"duty": duty})),
+    )
+    .await
+}
+
+/// Posts the job `body` to `collection` (`/api/sweeps`, `/api/speed-tests`) as ALICE;
+/// asserts it was accepted and queued, and returns its id.
+pub async fn start_job(app: &Router, collection: &str, body: Value) -> String {
+    let (status, v) = call(app, "POST", collection, Some(ALICE), Some(body)).await;
+    assert_eq!(status, StatusCode::ACCEPTED, "{v}");
+    assert_eq!(v["status"], "queued", "{v}");
+    v["id"].as_str().unwrap().to_owned()
+}
+
+/// [`start_job`], then [`wait_job`]: the ended job's JSON, whatever its status.
+pub async fn run_job(app: &Router, collection: &str, body: Value, timeout: Duration) -> Value {
+    let id = start_job(app, collection, body).await;
+    wait_job(app, collection, &id, timeout).await
+}
+
+/// [`run_job`], asserting that the job is done.
+pub async fn finish_job(app: &Router, collection: &str, body: Value, timeout: Duration) -> Value {
+    let job = run_job(app, collection, body, timeout).await;
+    assert_eq!(job["status"], "done", "{job}");
+    job
+}
+
+/// `DELETE uri` as ALICE; asserts 200 OK.
+pub async fn delete_ok(app: &Router, uri: &str) {
+    let (status, v) = call(app, "DELETE", uri, Some(ALICE), None).await;
+    assert_eq!(status, StatusCode::OK, "{uri}: {v}");
+}
+
 /// A short sweep plan: 3 steps, 0.5 s each.
 pub fn short_sweep() -> Value {
     serde_json::json!({"prop": "15x8", "plan": {"kind": "steps", "from": 0.3, "to": 0.7,

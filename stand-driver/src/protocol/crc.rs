@@ -26,21 +26,14 @@ const fn crc16_table(poly: u16) -> [u16; 256] {
     table
 }
 
+/// A CRC-8 register is the top byte of a CRC-16 register that runs the polynomial shifted
+/// up by 8 (its low byte stays zero), so the CRC-8 table is the CRC-16 loop's top bytes.
 const fn crc8_table(poly: u8) -> [u8; 256] {
+    let wide = crc16_table((poly as u16) << 8);
     let mut table = [0u8; 256];
     let mut i = 0;
     while i < 256 {
-        let mut crc = i as u8;
-        let mut bit = 0;
-        while bit < 8 {
-            crc = if crc & 0x80 != 0 {
-                (crc << 1) ^ poly
-            } else {
-                crc << 1
-            };
-            bit += 1;
-        }
-        table[i] = crc;
+        table[i] = (wide[i] >> 8) as u8;
         i += 1;
     }
     table

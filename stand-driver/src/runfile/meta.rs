@@ -134,17 +134,31 @@ pub struct RunMeta {
 /// `t` (since the Unix epoch) as RFC 3339 UTC with millisecond precision,
 /// e.g. `2026-12-14T20:22:43.123Z`.
 pub fn rfc3339_utc(t: std::time::SystemTime) -> String {
-    let d = t.duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
-    let secs = d.as_secs();
+    let d = since_epoch(t);
+    format!("{}.{:03}Z", date_time(d.as_secs()), d.subsec_millis())
+}
+
+/// `t` (since the Unix epoch) as RFC 3339 UTC to the whole second (truncated),
+/// e.g. `2026-12-14T20:22:43Z`.
+pub fn rfc3339_utc_seconds(t: std::time::SystemTime) -> String {
+    format!("{}Z", date_time(since_epoch(t).as_secs()))
+}
+
+/// Time since the Unix epoch; an instant before it counts as the epoch.
+fn since_epoch(t: std::time::SystemTime) -> std::time::Duration {
+    t.duration_since(std::time::UNIX_EPOCH).unwrap_or_default()
+}
+
+/// `YYYY-MM-DDTHH:MM:SS` (UTC) of `secs` since the Unix epoch.
+fn date_time(secs: u64) -> String {
     let days = (secs / 86_400) as i64;
     let rem = secs % 86_400;
     let (y, m, day) = civil_from_days(days);
     format!(
-        "{y:04}-{m:02}-{day:02}T{:02}:{:02}:{:02}.{:03}Z",
+        "{y:04}-{m:02}-{day:02}T{:02}:{:02}:{:02}",
         rem / 3600,
         (rem / 60) % 60,
-        rem % 60,
-        d.subsec_millis()
+        rem % 60
     )
 }
 
@@ -178,6 +192,18 @@ mod tests {
         // 2026-12-14T20:22:43Z = 1797279763
         let t = UNIX_EPOCH + Duration::from_secs(1_797_279_763);
         assert_eq!(rfc3339_utc(t), "2026-12-14T20:22:43.000Z");
+    }
+
+    #[test]
+    fn rfc3339_seconds_truncates_the_fraction() {
+        assert_eq!(rfc3339_utc_seconds(UNIX_EPOCH), "1970-01-01T00:00:00Z");
+        let t = UNIX_EPOCH + Duration::from_millis(951_827_696_789);
+        assert_eq!(rfc3339_utc_seconds(t), "2000-02-29T12:34:56Z");
+        let t = UNIX_EPOCH + Duration::from_millis(1_797_279_763_999);
+        assert_eq!(rfc3339_utc_seconds(t), "2026-12-14T20:22:43Z");
+        // Before the epoch reads as the epoch rather than failing.
+        let t = UNIX_EPOCH - Duration::from_secs(1);
+        assert_eq!(rfc3339_utc_seconds(t), "1970-01-01T00:00:00Z");
     }
 
     #[test]

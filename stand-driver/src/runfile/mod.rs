@@ -32,7 +32,10 @@ mod writer;
 
 pub(crate) use writer::Welford;
 
-pub use meta::{AirMeta, EscMeta, MotorMeta, OutcomeMeta, PropellerMeta, RunMeta, rfc3339_utc};
+pub use meta::{
+    AirMeta, EscMeta, MotorMeta, OutcomeMeta, PropellerMeta, RunMeta, rfc3339_utc,
+    rfc3339_utc_seconds,
+};
 pub use writer::{
     CHANNELS, Channel, RAW_FILE, RUN_FILE, RawRow, RunWriter, SUMMARY_FILE, StepSummary,
     command_header,

@@ -11,6 +11,7 @@ use stand_driver::protocol::vesc::Command;
 use stand_driver::runfile::{AirMeta, EscMeta, MotorMeta, OutcomeMeta, PropellerMeta, RunMeta};
 use stand_driver::safety::Limits;
 use stand_driver::sim::{Rig, VirtualRig};
+use stand_driver::sweep::engine::{Arming, SweepConfig, SweepError, SweepReport, run_sweep};
 use stand_driver::sweep::plan::SweepPlan;
 use stand_driver::transport::Link;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
@@ -37,16 +38,34 @@ pub fn last_motor_command_is_zero(r: &Rig) -> bool {
     }
 }
 
-/// Waits (up to 1 s) until the ESC's last control command stops the motor: the bytes are
-/// in flight when the engine returns.
-pub async fn eventually_zero(rig: &VirtualRig) -> bool {
+/// Waits (up to 1 s, polling every 10 ms) until `what` holds of the rig.
+pub async fn eventually(rig: &VirtualRig, what: impl Fn(&Rig) -> bool) -> bool {
     for _ in 0..100 {
-        if rig.with_rig(|r| last_motor_command_is_zero(r)) {
+        if rig.with_rig(|r| what(r)) {
             return true;
         }
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
     false
+}
+
+/// Waits (up to 1 s) until the ESC's last control command stops the motor: the bytes are
+/// in flight when the engine returns.
+pub async fn eventually_zero(rig: &VirtualRig) -> bool {
+    eventually(rig, last_motor_command_is_zero).await
+}
+
+/// `run_sweep` of `cfg`, armed, without run files, progress or cancellation.
+pub async fn sweep_armed(stand: &mut Stand, cfg: &SweepConfig) -> Result<SweepReport, SweepError> {
+    run_sweep(
+        stand,
+        cfg,
+        Arming::Confirmed,
+        None,
+        &mut |_| {},
+        std::future::pending(),
+    )
+    .await
 }
 
 /// Minimal run metadata for a plan.
