@@ -312,6 +312,8 @@ pub struct Record {
     pub voltage_v: Vec<f64>,
     /// Disturbance estimate f̂, rad/s².
     pub disturbance: Vec<f64>,
+    /// Age of the ESC reading at each cycle, s ([`Sample::age_s`]).
+    pub sample_age_s: Vec<f64>,
 }
 
 /// Step-response metrics.
@@ -468,6 +470,7 @@ impl Program for SpeedTestProgram {
         r.duty.push(duty);
         r.voltage_v.push(s.voltage_v);
         r.disturbance.push(self.ctl.disturbance());
+        r.sample_age_s.push(s.age_s);
         self.job.progress(t / total, "running");
         Some(duty)
     }
@@ -483,6 +486,14 @@ fn decimate(v: &[f64], every: usize) -> Vec<f64> {
     v.iter().step_by(every.max(1)).copied().collect()
 }
 
+/// Mean age of the readings, ms, and the cycles whose reading was more than one period
+/// `period_s` old (its successor was still on the wire: the loop kept its rate instead).
+pub fn sample_ages(ages_s: &[f64], period_s: f64) -> (f64, usize) {
+    let mean = ages_s.iter().sum::<f64>() / ages_s.len().max(1) as f64;
+    let stale = ages_s.iter().filter(|a| **a > 1.5 * period_s).count();
+    (mean * 1e3, stale)
+}
+
 /// The result JSON of a finished test (series decimated to ≤ 3000 points); `b0` is the
 /// default the test was started with.
 pub fn result_json(req: &SpeedTestRequest, rec: &Record, target_hz: f64, b0: &DefaultB0) -> Value {
@@ -494,6 +505,7 @@ pub fn result_json(req: &SpeedTestRequest, rec: &Record, target_hz: f64, b0: &De
         req.step.pre_s,
     );
     let (rate, jitter) = rate_and_jitter(&rec.t_s);
+    let (age_mean_ms, stale) = sample_ages(&rec.sample_age_s, 1.0 / target_hz);
     let every = rec.t_s.len().div_ceil(MAX_POINTS);
     let gains = match req.controller {
         ControllerKind::Adrc => json!({"controller": "adrc", "omega_o": req.adrc.omega_o,
@@ -514,6 +526,8 @@ pub fn result_json(req: &SpeedTestRequest, rec: &Record, target_hz: f64, b0: &De
         "target_rate_hz": target_hz,
         "jitter_ms": jitter,
         "cycles": rec.t_s.len(),
+        "sample_age_mean_ms": age_mean_ms,
+        "stale_cycles": stale,
         "gains": gains,
         "step": req.step,
         "final_speed_rpm": rec.speed_rpm.last().copied(),

@@ -516,6 +516,24 @@ impl SweepProgram {
         self.run_files = Some(tx);
     }
 
+    /// The raw row of `sample`, taken `sample.age_s` before the cycle at `t` s, paired with
+    /// the command in force while it was taken.
+    fn record_row(&mut self, t: f64, sample: &Sample) {
+        let applied = self.last_demand;
+        let row = RawRow {
+            t_s: (t - sample.age_s).max(0.0),
+            step: self.seq.index(),
+            phase: self.seq.phase().as_str(),
+            command: self.plan.unit.from_demand(applied),
+            channels: channels(sample, applied),
+        };
+        if self.measuring {
+            self.window_rows.push(row);
+        }
+        self.record.samples += 1;
+        self.emit(RunEvent::Raw(row));
+    }
+
     fn emit(&mut self, event: RunEvent) {
         // A writer that failed has dropped its end; its error is reported at the end.
         if let Some(tx) = &self.run_files
@@ -570,26 +588,17 @@ impl Program for SweepProgram {
                 SeqEvent::Finished => return None,
             }
         }
+        // A reading a cycle late (its successor still on the wire) repeats the last one: it
+        // makes no row and joins no window, so that the rows stay one per ESC reading.
+        let stale = sample.age_s > 1.5 * PERIOD.as_secs_f64();
         match self.seq.phase() {
             Phase::Done => return None,
-            Phase::Measure => self.window.push(*sample),
+            Phase::Measure if !stale => self.window.push(*sample),
             _ => {}
         }
-        // The row pairs the sample with the command in force while it was taken.
-        let applied = self.last_demand;
-        let command = self.plan.unit.from_demand(applied);
-        let row = RawRow {
-            t_s: t,
-            step: self.seq.index(),
-            phase: self.seq.phase().as_str(),
-            command,
-            channels: channels(sample, applied),
-        };
-        if self.measuring {
-            self.window_rows.push(row);
+        if !stale {
+            self.record_row(t, sample);
         }
-        self.record.samples += 1;
-        self.emit(RunEvent::Raw(row));
         let n = self.seq.steps().len();
         self.ctl.progress(
             self.seq.fraction(t),

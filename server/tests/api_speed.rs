@@ -96,12 +96,23 @@ async fn the_speed_loop_runs_over_a_paced_115200_baud_vesc_uart() {
     assert_eq!(job["status"], "done", "{}", job["message"]);
     let r = &job["result"];
     let rate = r["rate_hz"].as_f64().unwrap();
+    let (cycles, stale) = (
+        r["cycles"].as_u64().unwrap(),
+        r["stale_cycles"].as_u64().unwrap(),
+    );
     println!(
-        "115200 baud: {rate:.1} Hz, jitter {:.3} ms",
-        r["jitter_ms"].as_f64().unwrap()
+        "115200 baud: {rate:.1} Hz, jitter {:.3} ms, readings {:.2} ms old on average, {stale} of {cycles} cycles a reading late",
+        r["jitter_ms"].as_f64().unwrap(),
+        r["sample_age_mean_ms"].as_f64().unwrap()
     );
     assert_eq!(r["target_rate_hz"], 250.0);
-    assert!(rate > 225.0 && rate < 252.0, "{rate} Hz");
+    // The rate holds (a reply still on the wire costs its cycle a fresh reading, not the
+    // tick); the bound leaves room for a loaded test machine.
+    assert!(rate > 245.0 && rate < 252.0, "{rate} Hz");
+    assert!(
+        stale * 5 < cycles,
+        "{stale} of {cycles} cycles without a fresh reading"
+    );
     let last = r["speed_rpm"]
         .as_array()
         .unwrap()

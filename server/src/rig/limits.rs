@@ -134,6 +134,7 @@ mod tests {
             voltage_v: 22.0,
             temperature_c: 30.0,
             esc_fault_code: 0,
+            age_s: 0.0,
         }
     }
 

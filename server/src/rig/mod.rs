@@ -55,6 +55,10 @@ pub struct Sample {
     /// The ESC's fault code (firmware `mc_fault_code`; 0 = none, and for a stand without
     /// an ESC link).
     pub esc_fault_code: u8,
+    /// How long before the cycle the ESC readings were taken, s: a pipelined reply answers
+    /// the request sent with the previous cycle's command (one period, or two when that
+    /// reply was still on the wire).
+    pub age_s: f64,
 }
 
 /// A failure talking to the stand.
@@ -72,10 +76,10 @@ pub enum RigError {
 /// command and answers `sample` from that request's reply, waiting for it only if it is
 /// still on the wire.
 pub trait Stand: Send {
-    /// The newest sample and when it was taken (for a VESC: the GET_VALUES_SELECTIVE reply
-    /// to the last command's request, taken when that request was sent, or a fresh request
-    /// when none is in flight; plus the load cell).
-    fn sample(&mut self) -> BoxFuture<'_, Result<(Instant, Sample), RigError>>;
+    /// The newest sample (for a VESC: the GET_VALUES_SELECTIVE reply to the last command's
+    /// request, waited for until `wait_until` at most, else the one before, with its age in
+    /// [`Sample::age_s`]; a fresh request when none is in flight; plus the load cell).
+    fn sample(&mut self, wait_until: Instant) -> BoxFuture<'_, Result<Sample, RigError>>;
     /// Commands `duty` (0..1) without waiting for an answer (for a VESC: SET_DUTY and the
     /// request for the next sample, in one write).
     fn command(&mut self, duty: f64) -> BoxFuture<'_, Result<(), RigError>>;
@@ -102,9 +106,8 @@ pub enum ProgramEnd {
 pub trait Program: Send {
     /// Cycle period wanted.
     fn period(&self) -> Duration;
-    /// Called every cycle with the newest sample and the time it was taken (for a pipelined
-    /// stand, when the request that brought it was sent, right after the previous duty);
-    /// returns the next duty, or `None` when finished.
+    /// Called every cycle with the newest sample and the cycle's time (the sample was taken
+    /// [`Sample::age_s`] earlier); returns the next duty, or `None` when finished.
     fn step(&mut self, at: Instant, sample: &Sample) -> Option<f64>;
     /// Called once when the program ends, with the motor already commanded to zero.
     fn end(&mut self, end: ProgramEnd);
@@ -418,6 +421,8 @@ struct Ticker {
     next: Instant,
 }
 
+/// How late (in periods) a tick may be and still be caught up.
+const CATCH_UP_PERIODS: u32 = 2;
 /// Below this, the owner sleeps its thread rather than tokio's timer.
 const FINE_SLEEP: Duration = Duration::from_micros(1500);
 
@@ -431,8 +436,9 @@ impl Ticker {
     }
 
     /// Waits for the next tick. Cancel-safe (the grid advances only when a tick fires). A
-    /// cycle late by less than a period fires at once and keeps the grid; one later than
-    /// that drops the missed ticks (never a burst of back-to-back cycles).
+    /// tick late by less than [`CATCH_UP_PERIODS`] periods fires at once and keeps the grid
+    /// (the loop catches up, so that its mean rate holds); a later one drops the missed
+    /// ticks instead of bursting through them.
     async fn tick(&mut self) {
         if let Some(coarse) = self.next.checked_sub(FINE_SLEEP)
             && coarse > Instant::now()
@@ -445,7 +451,7 @@ impl Ticker {
         }
         let now = Instant::now();
         self.next += self.period;
-        if self.next <= now {
+        if self.next + self.period * (CATCH_UP_PERIODS - 1) <= now {
             let behind = now - self.next;
             let period_ns = self.period.as_nanos().max(1);
             let skipped = behind.as_nanos() / period_ns + 1;
@@ -682,10 +688,14 @@ impl Owner {
     }
 
     async fn cycle(&mut self) {
-        let r = AssertUnwindSafe(self.stand.sample()).catch_unwind().await;
+        // A reply still on the wire is waited for a quarter of a cycle at most.
+        let wait_until = Instant::now() + self.period() / 4;
+        let r = AssertUnwindSafe(self.stand.sample(wait_until))
+            .catch_unwind()
+            .await;
         let now = Instant::now();
         match r {
-            Ok(Ok((taken, s))) => {
+            Ok(Ok(s)) => {
                 self.sample = s;
                 self.link_ok = true;
                 self.link_failures = 0;
@@ -695,7 +705,7 @@ impl Owner {
                     self.latch(c).await;
                 } else if let Some(p) = self.program.as_mut() {
                     let step =
-                        std::panic::catch_unwind(AssertUnwindSafe(|| p.program.step(taken, &s)));
+                        std::panic::catch_unwind(AssertUnwindSafe(|| p.program.step(now, &s)));
                     match step {
                         Ok(Some(d)) if self.armed => self.duty = d.clamp(0.0, 1.0),
                         Ok(Some(_)) => {}
@@ -806,11 +816,11 @@ mod tests {
     }
 
     impl Stand for Fake {
-        fn sample(&mut self) -> BoxFuture<'_, Result<(Instant, Sample), RigError>> {
+        fn sample(&mut self, _: Instant) -> BoxFuture<'_, Result<Sample, RigError>> {
             let r = if self.broken.load(Ordering::SeqCst) {
                 Err(RigError::Link("cable pulled".into()))
             } else {
-                Ok((Instant::now(), *self.sample.lock().expect("lock")))
+                Ok(*self.sample.lock().expect("lock"))
             };
             Box::pin(async move { r })
         }

@@ -14,6 +14,7 @@
 //! cycle. The slow quantities ride along in turn: the input voltage every
 //! [`VOLTAGE_EVERY`] cycles, the temperatures every [`TEMPERATURE_EVERY`].
 
+use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use futures::FutureExt;
@@ -27,6 +28,8 @@ use stand_driver::transport::Address;
 
 use super::{RigError, Sample, Stand};
 
+/// Poll interval while a reply is awaited within a cycle's grace.
+const REPLY_POLL: Duration = Duration::from_micros(50);
 /// A board that has sent nothing for this long is lost.
 const BOARD_SILENCE: Duration = Duration::from_millis(500);
 /// Fields read from the VESC every cycle: a 19-byte reply, so that SET_DUTY (10 bytes), the
@@ -90,11 +93,13 @@ pub struct LinkedStand {
     board_at: Instant,
     streaming: bool,
     cycles: u32,
-    /// GET_VALUES_SELECTIVE requests sent whose replies have not been collected.
-    in_flight: u32,
-    /// When the newest of them was sent: the time its reply describes (the ESC samples on
-    /// receipt, a wire time later: 1.7 ms at 115200 baud, µs in process).
-    requested_at: Instant,
+    /// When each GET_VALUES_SELECTIVE request whose reply has not been collected was sent,
+    /// oldest first: the time its reply describes (the ESC samples on receipt, a wire time
+    /// later: 1.7 ms at 115200 baud, µs in process).
+    in_flight: VecDeque<Instant>,
+    /// The newest VESC reply and when it was asked for (reused while its successor is
+    /// still on the wire).
+    last: Option<(Instant, Values)>,
     slow: SlowReadings,
     /// Keeps the in-process virtual rig running (`None` on hardware).
     virtual_rig: Option<VirtualRig>,
@@ -123,8 +128,8 @@ impl LinkedStand {
             board_at: Instant::now(),
             streaming: false,
             cycles: 0,
-            in_flight: 0,
-            requested_at: Instant::now(),
+            in_flight: VecDeque::new(),
+            last: None,
             slow: SlowReadings::default(),
             virtual_rig,
         }
@@ -198,48 +203,67 @@ impl LinkedStand {
         Ok(())
     }
 
-    /// Collects every reply in flight (asking first when none is), keeping the newest.
-    async fn esc_values(&mut self) -> Result<Option<Values>, RigError> {
+    /// The newest VESC reply and when it was asked for. Takes every reply that has
+    /// arrived; with none new, waits for one until `wait_until`, then goes on with the
+    /// previous one (the loop keeps its rate; the sample is a cycle older). A reply two
+    /// requests behind is waited for in full: a dead link shows as a timeout.
+    async fn esc_values(
+        &mut self,
+        wait_until: Instant,
+    ) -> Result<Option<(Instant, Values)>, RigError> {
         let Some(esc) = self.clients.esc.as_mut() else {
             return Ok(None);
         };
-        if self.in_flight == 0 {
+        if self.in_flight.is_empty() {
             // Nothing asked yet (the first cycle, or after a lost reply): ask for everything
             // the slow rotation would bring.
             let mask = MASK | fields::V_IN | fields::TEMP_MOTOR | fields::TEMP_FET;
+            let asked = Instant::now();
             let (m, v) = esc.get_values_selective(mask).await.map_err(link)?;
             self.slow.take(m, &v);
-            return Ok(Some(v));
+            self.last = Some((asked, v));
+            return Ok(self.last);
         }
-        let mut newest = None;
-        while self.in_flight > 0 {
+        let mut new = false;
+        loop {
+            while let Some((m, v)) = esc.try_receive_values_selective().map_err(link)? {
+                if let Some(asked) = self.in_flight.pop_front() {
+                    self.slow.take(m, &v);
+                    self.last = Some((asked, v));
+                    new = true;
+                }
+            }
+            if new || self.in_flight.is_empty() || Instant::now() >= wait_until {
+                break;
+            }
+            // The owner has this thread to itself: a short sleep, finer than tokio's timer.
+            std::thread::sleep(REPLY_POLL);
+        }
+        if !new && self.in_flight.len() >= 2 {
             match esc.receive_values_selective().await {
                 Ok((m, v)) => {
-                    self.in_flight -= 1;
+                    let asked = self.in_flight.pop_front().unwrap_or_else(Instant::now);
                     self.slow.take(m, &v);
-                    newest = Some(v);
+                    self.last = Some((asked, v));
                 }
                 Err(e) => {
                     // A lost reply: the next command starts afresh (dropping late answers).
-                    self.in_flight = 0;
+                    self.in_flight.clear();
                     return Err(link(e));
                 }
             }
         }
-        Ok(newest)
+        Ok(self.last)
     }
 
-    async fn read(&mut self) -> Result<(Instant, Sample), RigError> {
+    async fn read(&mut self, wait_until: Instant) -> Result<Sample, RigError> {
         self.start_stream().await?;
-        let fresh = self.in_flight == 0;
-        if fresh || self.clients.esc.is_none() {
-            self.requested_at = Instant::now();
-        }
-        let esc_values = self.esc_values().await?;
+        let esc_values = self.esc_values(wait_until).await?;
         self.drain_board().await?;
+        let now = Instant::now();
         let b = self.board.unwrap_or_default();
-        let sample = match esc_values {
-            Some(v) => Sample {
+        Ok(match esc_values {
+            Some((asked, v)) => Sample {
                 thrust_n: b.thrust_n,
                 torque_nm: b.torque_nm,
                 speed_rpm: f64::from(v.erpm) / self.pole_pairs,
@@ -250,6 +274,7 @@ impl LinkedStand {
                 voltage_v: self.slow.voltage_v,
                 temperature_c: self.slow.temperature_c,
                 esc_fault_code: v.fault.to_u8(),
+                age_s: now.saturating_duration_since(asked).as_secs_f64(),
             },
             None => Sample {
                 thrust_n: b.thrust_n,
@@ -261,9 +286,9 @@ impl LinkedStand {
                 voltage_v: b.voltage_v,
                 temperature_c: b.temperature_c,
                 esc_fault_code: 0,
+                age_s: 0.0,
             },
-        };
-        Ok((self.requested_at, sample))
+        })
     }
 
     async fn send(&mut self, duty: f64) -> Result<(), RigError> {
@@ -271,11 +296,10 @@ impl LinkedStand {
             Some(esc) => {
                 let mask = mask_of(self.cycles);
                 self.cycles = self.cycles.wrapping_add(1);
-                esc.set_duty_and_request(duty, mask, self.in_flight == 0)
+                esc.set_duty_and_request(duty, mask, self.in_flight.is_empty())
                     .await
                     .map_err(link)?;
-                self.in_flight += 1;
-                self.requested_at = Instant::now();
+                self.in_flight.push_back(Instant::now());
                 Ok(())
             }
             None => self
@@ -289,8 +313,8 @@ impl LinkedStand {
 }
 
 impl Stand for LinkedStand {
-    fn sample(&mut self) -> BoxFuture<'_, Result<(Instant, Sample), RigError>> {
-        Box::pin(self.read())
+    fn sample(&mut self, wait_until: Instant) -> BoxFuture<'_, Result<Sample, RigError>> {
+        Box::pin(self.read(wait_until))
     }
 
     fn command(&mut self, duty: f64) -> BoxFuture<'_, Result<(), RigError>> {

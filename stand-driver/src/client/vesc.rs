@@ -162,15 +162,42 @@ impl VescClient {
         .await
     }
 
-    /// Reads what the link already holds (without waiting) and drops every complete
-    /// frame in it, counted as skipped.
-    fn drain_stale(&mut self) -> Result<(), ClientError> {
+    /// The next GET_VALUES_SELECTIVE reply if it has already arrived; never waits (other
+    /// frames are skipped and counted). For a control loop that must not miss its tick.
+    pub fn try_receive_values_selective(&mut self) -> Result<Option<(u32, Values)>, ClientError> {
+        self.pump()?;
+        Ok(self.next_reply(pick_values_selective))
+    }
+
+    /// Moves what the link already holds into the framer, without waiting.
+    fn pump(&mut self) -> Result<(), ClientError> {
         // Reading is cancel-safe, so polling once and dropping the future loses nothing.
         while let Some(read) = self.link.read_some(&mut self.read_buf).now_or_never() {
             let n = read?;
             let bytes = self.read_buf.get(..n).unwrap_or_default();
             self.decoder.push(bytes);
         }
+        Ok(())
+    }
+
+    /// The first framed reply `pick` accepts; frames before it are skipped and counted.
+    fn next_reply<T>(&mut self, pick: impl Fn(Reply) -> Option<T>) -> Option<T> {
+        while let Some(payload) = self.decoder.next_frame() {
+            match decode_reply(payload).ok().and_then(&pick) {
+                Some(v) => {
+                    self.stats.replies += 1;
+                    return Some(v);
+                }
+                None => self.stats.skipped_frames += 1,
+            }
+        }
+        None
+    }
+
+    /// Reads what the link already holds (without waiting) and drops every complete
+    /// frame in it, counted as skipped.
+    fn drain_stale(&mut self) -> Result<(), ClientError> {
+        self.pump()?;
         while self.decoder.next_frame().is_some() {
             self.stats.skipped_frames += 1;
         }
@@ -199,14 +226,8 @@ impl VescClient {
     ) -> Result<T, ClientError> {
         let deadline = Instant::now() + self.timeout;
         loop {
-            while let Some(payload) = self.decoder.next_frame() {
-                match decode_reply(payload).ok().and_then(&pick) {
-                    Some(v) => {
-                        self.stats.replies += 1;
-                        return Ok(v);
-                    }
-                    None => self.stats.skipped_frames += 1,
-                }
+            if let Some(v) = self.next_reply(&pick) {
+                return Ok(v);
             }
             let read = tokio::time::timeout_at(deadline, self.link.read_some(&mut self.read_buf));
             match read.await {

@@ -281,6 +281,66 @@ enum Event {
     Endpoint(Option<Endpoint>),
     Read(io::Result<usize>),
     Tick,
+    /// Paced output has reached the far end of the line.
+    Delivered,
+}
+
+/// Output on its way down a paced line: each chunk is handed over when its last byte has
+/// left, while the thread goes on taking input (a UART is full duplex: a reply goes out as
+/// the next command comes in).
+#[derive(Debug, Default)]
+struct Outbox {
+    queue: std::collections::VecDeque<(f64, Vec<u8>)>,
+}
+
+impl Outbox {
+    /// Queues `bytes` behind what is on the line, from `now_s`.
+    fn push(&mut self, pacer: &mut Pacer, now_s: f64, bytes: &[u8]) {
+        for chunk in bytes.chunks(PACE_CHUNK) {
+            let done = pacer.schedule(now_s, chunk.len());
+            self.queue.push_back((done, chunk.to_vec()));
+        }
+    }
+
+    /// When the next chunk is due.
+    fn next_due(&self) -> Option<f64> {
+        self.queue.front().map(|(t, _)| *t)
+    }
+
+    /// Hands over every chunk due by now; false if the connection stalled (then the rest
+    /// is dropped, like a UART with no listener).
+    async fn deliver(&mut self, shared: &Shared, conn: Option<&mut Conn>) -> bool {
+        let Some(c) = conn else {
+            self.queue.clear();
+            return true;
+        };
+        while let Some((due, _)) = self.queue.front() {
+            if *due > shared.now_s() {
+                break;
+            }
+            let Some((_, chunk)) = self.queue.pop_front() else {
+                break;
+            };
+            if !matches!(
+                tokio::time::timeout(WRITE_STALL, c.write_all(&chunk)).await,
+                Ok(Ok(()))
+            ) {
+                self.queue.clear();
+                c.discard_unread();
+                return false;
+            }
+        }
+        true
+    }
+
+    /// Sleeps until `t_s`, handing over the chunks that fall due on the way.
+    async fn wait_until(&mut self, shared: &Shared, conn: &mut Option<Conn>, t_s: f64) {
+        while let Some(due) = self.next_due().filter(|d| *d < t_s) {
+            sleep_until(shared, due).await;
+            self.deliver(shared, conn.as_mut()).await;
+        }
+        sleep_until(shared, t_s).await;
+    }
 }
 
 /// Time the pacer spins instead of sleeping: a thread's sleep overshoots by the kernel's
@@ -322,6 +382,7 @@ async fn serve(
     let mut pace_out = baud.map(Pacer::new);
     let mut buf = vec![0u8; 4096];
     let mut out = Vec::new();
+    let mut outbox = Outbox::default();
     loop {
         // A streaming or armed board needs time to pass every millisecond (samples, the PWM
         // watchdog); otherwise the physics is kept current at a slow pace, so that a
@@ -337,6 +398,8 @@ async fn serve(
             } => Event::Read(r),
             _ = fast.tick(), if ticking => Event::Tick,
             _ = slow.tick() => Event::Tick,
+            _ = sleep_until(&shared, outbox.next_due().unwrap_or(0.0)),
+                if outbox.next_due().is_some() => Event::Delivered,
         };
         match event {
             Event::Endpoint(None) => return,
@@ -356,7 +419,7 @@ async fn serve(
                 let mut now = shared.now_s();
                 if let Some(p) = pace_in.as_mut() {
                     now = p.schedule(now, n);
-                    sleep_until(&shared, now).await;
+                    outbox.wait_until(&shared, &mut conn, now).await;
                 }
                 let bytes = buf.get(..n).unwrap_or(&[]);
                 let mut rig = shared.lock();
@@ -374,6 +437,10 @@ async fn serve(
                 conn = None;
                 continue;
             }
+            Event::Delivered => {
+                outbox.deliver(&shared, conn.as_mut()).await;
+                continue;
+            }
             Event::Tick => {
                 let now = shared.now_s();
                 let mut rig = shared.lock();
@@ -386,31 +453,19 @@ async fn serve(
         if out.is_empty() {
             continue;
         }
-        if let Some(c) = conn.as_mut() {
-            let ok = match pace_out.as_mut() {
-                None => matches!(
+        match (pace_out.as_mut(), conn.as_mut()) {
+            (Some(p), Some(_)) => outbox.push(p, shared.now_s(), &out),
+            (None, Some(c)) => {
+                if !matches!(
                     tokio::time::timeout(WRITE_STALL, c.write_all(&out)).await,
                     Ok(Ok(()))
-                ),
-                Some(p) => write_paced(&shared, c, p, &out).await,
-            };
-            if !ok {
-                // Nobody reads: drop what is queued, like a UART with no listener.
-                c.discard_unread();
+                ) {
+                    // Nobody reads: drop what is queued, like a UART with no listener.
+                    c.discard_unread();
+                }
             }
+            (_, None) => {}
         }
         out.clear();
     }
-}
-
-async fn write_paced(shared: &Shared, c: &mut Conn, pacer: &mut Pacer, bytes: &[u8]) -> bool {
-    for chunk in bytes.chunks(PACE_CHUNK) {
-        let done = pacer.schedule(shared.now_s(), chunk.len());
-        sleep_until(shared, done).await;
-        match tokio::time::timeout(WRITE_STALL, c.write_all(chunk)).await {
-            Ok(Ok(())) => {}
-            _ => return false,
-        }
-    }
-    true
 }
