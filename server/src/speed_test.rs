@@ -1,8 +1,9 @@
 //! The closed-loop speed test: a host-side speed controller (first-order ADRC or PID) runs
-//! in the rig owner at a fixed rate; each cycle is one SET_DUTY + one GET_VALUES exchange.
-//! `u` is the armature voltage, so `duty = u / v_in`. The test records the response, the
-//! observer's disturbance estimate, the achieved loop rate and its jitter, and the step
-//! metrics (rise time 10–90 %, 2 % settling time, overshoot, IAE).
+//! in the rig owner at a fixed rate; each cycle is one pipelined SET_DUTY +
+//! GET_VALUES_SELECTIVE exchange (see [`crate::rig`]). `u` is the armature voltage, so
+//! `duty = u / v_in`. The test records the response, the observer's disturbance estimate,
+//! the achieved loop rate and its jitter, the age of the readings and the cycles that had no
+//! fresh one, and the step metrics (rise time 10–90 %, 2 % settling time, overshoot, IAE).
 
 use std::time::{Duration, Instant};
 

@@ -8,9 +8,10 @@
 //! are the limit.
 //!
 //! `cargo bench -p stand-driver --bench cycle`: divan's throughput column is cycles/s.
-//! Measured on the shared 2-core box (one run, both forms back to back): paced, median
-//! 3.66 ms one-write against 3.45 ms two-write (both at the wire's 3.39 ms; ≈ 275–290
-//! cycles/s); unpaced, median 15.1 µs against 19.0 µs (0.79×).
+//! Measured on the shared 2-core box (one run, both forms back to back, full-duplex pacer):
+//! paced, median 3.62 ms for both (the wire's 3.39 ms + 0.23 ms; ≈ 276 cycles/s back to
+//! back, and the server's loop overlaps the round trip with its wait for the tick);
+//! unpaced, median 71 µs one-write against 80 µs two-write (0.89×).
 
 use divan::Bencher;
 use divan::counter::ItemsCount;

@@ -103,6 +103,8 @@
     $('iae').textContent = fmt(m.iae_rpm_s, 1);
     $('achieved-rate').textContent = fmt(r.rate_hz, 1);
     $('jitter').textContent = fmt(r.jitter_ms, 3);
+    $('sample-age').textContent = fmt(r.sample_age_mean_ms, 2);
+    $('stale-cycles').textContent = typeof r.stale_cycles === 'number' ? `${r.stale_cycles} of ${r.cycles}` : '–';
     renderHistory();
   }
 

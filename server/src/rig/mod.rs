@@ -916,6 +916,39 @@ mod tests {
     }
 
     #[tokio::test]
+    async fn the_ticker_keeps_its_grid_catches_up_a_little_and_drops_a_long_stall() {
+        let period = Duration::from_millis(5);
+        let mut t = Ticker::new(period);
+        let t0 = Instant::now();
+        for _ in 0..11 {
+            t.tick().await;
+        }
+        // Ticks at 0, 5, ..., 50 ms on the grid.
+        let ten = t0.elapsed();
+        assert!(ten >= Duration::from_millis(50), "{ten:?}");
+        // 1.5 periods late: the due tick fires at once and the next keeps the grid.
+        std::thread::sleep(Duration::from_micros(12_500));
+        let a = Instant::now();
+        t.tick().await;
+        t.tick().await;
+        assert!(
+            a.elapsed() < Duration::from_micros(4_500),
+            "{:?}",
+            a.elapsed()
+        );
+        // Six periods late: one tick at once, then the next grid point, not a burst.
+        std::thread::sleep(Duration::from_millis(30));
+        t.tick().await;
+        let b = Instant::now();
+        t.tick().await;
+        assert!(
+            b.elapsed() >= Duration::from_micros(500),
+            "{:?}",
+            b.elapsed()
+        );
+    }
+
+    #[tokio::test]
     async fn a_program_drives_at_its_rate_and_cancel_zeroes() {
         let (fake, rig, ended) = armed_with_program(None).await;
         tokio::time::sleep(Duration::from_millis(200)).await;
