@@ -495,6 +495,26 @@ pub fn sample_ages(ages_s: &[f64], period_s: f64) -> (f64, usize) {
     (mean * 1e3, stale)
 }
 
+/// Share of cycles without a fresh reading above which the result says what to do.
+const STALE_ADVICE_SHARE: f64 = 0.1;
+
+/// What to do when `stale` of `cycles` cycles had no fresh reading at `rate_hz`, if that is
+/// more than [`STALE_ADVICE_SHARE`]: the link's round trip is longer than the period.
+pub fn link_advice(stale: usize, cycles: usize, rate_hz: f64) -> Option<String> {
+    let share = stale as f64 / cycles.max(1) as f64;
+    (share > STALE_ADVICE_SHARE).then(|| {
+        format!(
+            "{:.0} % of the cycles had no fresh reading: the ESC's reply takes longer than a \
+             cycle ({:.1} ms at {rate_hz:.0} Hz). Lower rate_hz, raise the UART's baud rate in \
+             VESC Tool (App Settings → UART) and in the rig address, or, on a USB-serial \
+             adapter, set its latency timer to 1 ms \
+             (echo 1 > /sys/bus/usb-serial/devices/ttyUSB0/latency_timer).",
+            share * 100.0,
+            1e3 / rate_hz.max(1e-9)
+        )
+    })
+}
+
 /// The result JSON of a finished test (series decimated to ≤ 3000 points); `b0` is the
 /// default the test was started with.
 pub fn result_json(req: &SpeedTestRequest, rec: &Record, target_hz: f64, b0: &DefaultB0) -> Value {
@@ -529,6 +549,7 @@ pub fn result_json(req: &SpeedTestRequest, rec: &Record, target_hz: f64, b0: &De
         "cycles": rec.t_s.len(),
         "sample_age_mean_ms": age_mean_ms,
         "stale_cycles": stale,
+        "link_advice": link_advice(stale, rec.t_s.len(), target_hz),
         "gains": gains,
         "step": req.step,
         "final_speed_rpm": rec.speed_rpm.last().copied(),
@@ -597,6 +618,19 @@ mod tests {
         let m = metrics(&[0.0, 1.0, 2.0], &[0.0, 10.0, 20.0], 0.0, 1000.0, 0.0);
         assert_eq!(m.rise_time_s, None);
         assert_eq!(m.settling_time_s, None);
+    }
+
+    #[test]
+    fn readings_a_cycle_late_are_counted_and_many_of_them_get_advice() {
+        let period = 0.004;
+        let ages = [0.004, 0.0041, 0.0082, 0.004];
+        let (mean_ms, stale) = sample_ages(&ages, period);
+        assert!((mean_ms - 5.075).abs() < 1e-9, "{mean_ms}");
+        assert_eq!(stale, 1);
+        assert_eq!(link_advice(1, 20, 250.0), None);
+        let advice = link_advice(stale, ages.len(), 250.0).expect("25 % stale");
+        assert!(advice.starts_with("25 % of the cycles"), "{advice}");
+        assert!(advice.contains("4.0 ms at 250 Hz") && advice.contains("latency_timer"));
     }
 
     #[test]

@@ -113,6 +113,13 @@ async fn the_speed_loop_runs_over_a_paced_115200_baud_vesc_uart() {
         stale * 5 < cycles,
         "{stale} of {cycles} cycles without a fresh reading"
     );
+    // Advice comes with more than 10 % of them, and only then.
+    assert_eq!(
+        r["link_advice"].is_null(),
+        stale * 10 <= cycles,
+        "{}",
+        r["link_advice"]
+    );
     let last = r["speed_rpm"]
         .as_array()
         .unwrap()

@@ -105,6 +105,7 @@
     $('jitter').textContent = fmt(r.jitter_ms, 3);
     $('sample-age').textContent = fmt(r.sample_age_mean_ms, 2);
     $('stale-cycles').textContent = typeof r.stale_cycles === 'number' ? `${r.stale_cycles} of ${r.cycles}` : '–';
+    TL.setText('link-advice', r.link_advice || '');
     renderHistory();
   }
 
