@@ -214,11 +214,11 @@ async fn an_unslewed_browser_sweep_gives_j_and_the_speed_test_runs_on_the_identi
     assert!(m["dynamic"]["steps"].as_u64().unwrap() >= 2, "{m}");
     // The CLI's own test of 1 kHz rows allows 3 %: R_a and K_e are held at their
     // steady-state values, the ESC applies a new duty part-way through a sample, the
-    // tachometer reads whole r/min. These 250 Hz rows come out 3.5–5.5 % low (measured,
-    // the more so on a loaded machine): the truth inside the 95 % interval or within 8 %.
+    // tachometer reads whole r/min. These 250 Hz rows measured +0.8 and +1.0 %, the truth
+    // inside the interval: the truth inside the 95 % interval or within 3 %.
     let (j, ci) = est(&m["j_kg_m2"]);
     assert!(
-        (ci[0] <= t.j_kg_m2 && t.j_kg_m2 <= ci[1]) || (j - t.j_kg_m2).abs() < 0.08 * t.j_kg_m2,
+        (ci[0] <= t.j_kg_m2 && t.j_kg_m2 <= ci[1]) || (j - t.j_kg_m2).abs() < 0.03 * t.j_kg_m2,
         "J = {j} (95 % {ci:?}), truth {}",
         t.j_kg_m2
     );
@@ -232,7 +232,7 @@ async fn an_unslewed_browser_sweep_gives_j_and_the_speed_test_runs_on_the_identi
     let b0 = k_t / (j * r_a);
     let b0_true = t.k_t_nm_per_a / (t.j_kg_m2 * t.r_a_ohm);
     assert!(
-        (b0 - b0_true).abs() < 0.09 * b0_true,
+        (b0 - b0_true).abs() < 0.05 * b0_true,
         "b0 {b0} vs {b0_true}"
     );
     let (_, d) = call(&app, "GET", "/api/speed-tests/defaults", None, None).await;

@@ -55,9 +55,9 @@ pub struct Sample {
     /// The ESC's fault code (firmware `mc_fault_code`; 0 = none, and for a stand without
     /// an ESC link).
     pub esc_fault_code: u8,
-    /// How long before the cycle the ESC readings were taken, s: a pipelined reply answers
-    /// the request sent with the previous cycle's command (one period, or two when that
-    /// reply was still on the wire).
+    /// How long before the cycle the readings were taken, s: a pipelined reply answers the
+    /// request sent with the previous cycle's command (one period, or two when that reply
+    /// was still on the wire), and the board's values are those of that same moment.
     pub age_s: f64,
 }
 

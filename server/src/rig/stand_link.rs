@@ -5,9 +5,11 @@
 //! One cycle is pipelined: [`Stand::command`] writes SET_DUTY and the GET_VALUES_SELECTIVE
 //! request for the next sample together, and returns; the reply crosses the wire while the
 //! owner waits for its next tick, and [`Stand::sample`] collects it (waiting only for what is
-//! still on the wire), with the newest rig-board sample already received (the board streams
-//! on its own; the cycle never waits for it). A PWM rig gets its throttle from the board
-//! instead.
+//! still on the wire), with the rig-board sample that was newest when the request went out
+//! (the board streams on its own; the cycle never waits for it), so that one sample's ESC
+//! and board readings are of one instant (stamped a period apart, they made a sweep's step
+//! responses look a period early, and J came out 4 % low). A PWM rig gets its throttle from
+//! the board instead.
 //!
 //! At 115200 baud a cycle's bytes are SET_DUTY (10) + the request (10) out and a 19-byte
 //! reply back (eRPM, motor current, fault code): ≈ 3.4 ms on the wire for a 4 ms (250 Hz)
@@ -84,6 +86,13 @@ impl SlowReadings {
     }
 }
 
+/// When a request was sent, and the board's newest sample at that moment.
+#[derive(Debug, Clone, Copy)]
+struct Reading {
+    asked: Instant,
+    board: Option<RigSample>,
+}
+
 /// A rig board plus optional VESC.
 pub struct LinkedStand {
     clients: Clients,
@@ -93,13 +102,14 @@ pub struct LinkedStand {
     board_at: Instant,
     streaming: bool,
     cycles: u32,
-    /// When each GET_VALUES_SELECTIVE request whose reply has not been collected was sent,
-    /// oldest first: the time its reply describes (the ESC samples on receipt, a wire time
-    /// later: 1.7 ms at 115200 baud, µs in process).
-    in_flight: VecDeque<Instant>,
-    /// The newest VESC reply and when it was asked for (reused while its successor is
-    /// still on the wire).
-    last: Option<(Instant, Values)>,
+    /// The GET_VALUES_SELECTIVE requests whose replies have not been collected, oldest
+    /// first: when each was sent (the time its reply describes; the ESC samples on receipt,
+    /// a wire time later: 1.7 ms at 115200 baud, µs in process) and the newest board sample
+    /// then, so that a sample's ESC and board readings are of one instant.
+    in_flight: VecDeque<Reading>,
+    /// The newest VESC reply with its request (reused while its successor is still on the
+    /// wire).
+    last: Option<(Reading, Values)>,
     slow: SlowReadings,
     /// Keeps the in-process virtual rig running (`None` on hardware).
     virtual_rig: Option<VirtualRig>,
@@ -210,20 +220,30 @@ impl LinkedStand {
     async fn esc_values(
         &mut self,
         wait_until: Instant,
-    ) -> Result<Option<(Instant, Values)>, RigError> {
-        let Some(esc) = self.clients.esc.as_mut() else {
+    ) -> Result<Option<(Reading, Values)>, RigError> {
+        if self.clients.esc.is_none() {
             return Ok(None);
-        };
+        }
         if self.in_flight.is_empty() {
             // Nothing asked yet (the first cycle, or after a lost reply): ask for everything
             // the slow rotation would bring.
+            self.drain_board().await?;
+            let asked = Reading {
+                asked: Instant::now(),
+                board: self.board,
+            };
             let mask = MASK | fields::V_IN | fields::TEMP_MOTOR | fields::TEMP_FET;
-            let asked = Instant::now();
+            let Some(esc) = self.clients.esc.as_mut() else {
+                return Ok(None);
+            };
             let (m, v) = esc.get_values_selective(mask).await.map_err(link)?;
             self.slow.take(m, &v);
             self.last = Some((asked, v));
             return Ok(self.last);
         }
+        let Some(esc) = self.clients.esc.as_mut() else {
+            return Ok(None);
+        };
         let mut new = false;
         loop {
             while let Some((m, v)) = esc.try_receive_values_selective().map_err(link)? {
@@ -242,7 +262,10 @@ impl LinkedStand {
         if !new && self.in_flight.len() >= 2 {
             match esc.receive_values_selective().await {
                 Ok((m, v)) => {
-                    let asked = self.in_flight.pop_front().unwrap_or_else(Instant::now);
+                    let asked = self.in_flight.pop_front().unwrap_or(Reading {
+                        asked: Instant::now(),
+                        board: self.board,
+                    });
                     self.slow.take(m, &v);
                     self.last = Some((asked, v));
                 }
@@ -259,35 +282,40 @@ impl LinkedStand {
     async fn read(&mut self, wait_until: Instant) -> Result<Sample, RigError> {
         self.start_stream().await?;
         let esc_values = self.esc_values(wait_until).await?;
-        self.drain_board().await?;
         let now = Instant::now();
-        let b = self.board.unwrap_or_default();
         Ok(match esc_values {
-            Some((asked, v)) => Sample {
-                thrust_n: b.thrust_n,
-                torque_nm: b.torque_nm,
-                speed_rpm: f64::from(v.erpm) / self.pole_pairs,
-                optical_speed_rpm: b.speed_rpm,
-                current_a: v.avg_motor_current_a,
-                // The board's shunt is on the supply side.
-                input_current_a: b.current_a,
-                voltage_v: self.slow.voltage_v,
-                temperature_c: self.slow.temperature_c,
-                esc_fault_code: v.fault.to_u8(),
-                age_s: now.saturating_duration_since(asked).as_secs_f64(),
-            },
-            None => Sample {
-                thrust_n: b.thrust_n,
-                torque_nm: b.torque_nm,
-                speed_rpm: b.speed_rpm,
-                optical_speed_rpm: b.speed_rpm,
-                current_a: b.current_a,
-                input_current_a: b.current_a,
-                voltage_v: b.voltage_v,
-                temperature_c: b.temperature_c,
-                esc_fault_code: 0,
-                age_s: 0.0,
-            },
+            Some((reading, v)) => {
+                let b = reading.board.unwrap_or_default();
+                Sample {
+                    thrust_n: b.thrust_n,
+                    torque_nm: b.torque_nm,
+                    speed_rpm: f64::from(v.erpm) / self.pole_pairs,
+                    optical_speed_rpm: b.speed_rpm,
+                    current_a: v.avg_motor_current_a,
+                    // The board's shunt is on the supply side.
+                    input_current_a: b.current_a,
+                    voltage_v: self.slow.voltage_v,
+                    temperature_c: self.slow.temperature_c,
+                    esc_fault_code: v.fault.to_u8(),
+                    age_s: now.saturating_duration_since(reading.asked).as_secs_f64(),
+                }
+            }
+            None => {
+                self.drain_board().await?;
+                let b = self.board.unwrap_or_default();
+                Sample {
+                    thrust_n: b.thrust_n,
+                    torque_nm: b.torque_nm,
+                    speed_rpm: b.speed_rpm,
+                    optical_speed_rpm: b.speed_rpm,
+                    current_a: b.current_a,
+                    input_current_a: b.current_a,
+                    voltage_v: b.voltage_v,
+                    temperature_c: b.temperature_c,
+                    esc_fault_code: 0,
+                    age_s: 0.0,
+                }
+            }
         })
     }
 
@@ -299,7 +327,14 @@ impl LinkedStand {
                 esc.set_duty_and_request(duty, mask, self.in_flight.is_empty())
                     .await
                     .map_err(link)?;
-                self.in_flight.push_back(Instant::now());
+                let asked = Instant::now();
+                if self.streaming {
+                    self.drain_board().await?;
+                }
+                self.in_flight.push_back(Reading {
+                    asked,
+                    board: self.board,
+                });
                 Ok(())
             }
             None => self
