@@ -487,11 +487,14 @@ fn decimate(v: &[f64], every: usize) -> Vec<f64> {
     v.iter().step_by(every.max(1)).copied().collect()
 }
 
-/// Mean age of the readings, ms, and the cycles whose reading was more than one period
-/// `period_s` old (its successor was still on the wire: the loop kept its rate instead).
-pub fn sample_ages(ages_s: &[f64], period_s: f64) -> (f64, usize) {
+/// Mean age of the readings, ms, and the cycles whose reading was stale at `period`
+/// ([`crate::rig::is_stale`]: the loop kept its rate instead of waiting).
+pub fn sample_ages(ages_s: &[f64], period: Duration) -> (f64, usize) {
     let mean = ages_s.iter().sum::<f64>() / ages_s.len().max(1) as f64;
-    let stale = ages_s.iter().filter(|a| **a > 1.5 * period_s).count();
+    let stale = ages_s
+        .iter()
+        .filter(|a| crate::rig::is_stale(**a, period))
+        .count();
     (mean * 1e3, stale)
 }
 
@@ -526,7 +529,8 @@ pub fn result_json(req: &SpeedTestRequest, rec: &Record, target_hz: f64, b0: &De
         req.step.pre_s,
     );
     let (rate, jitter) = rate_and_jitter(&rec.t_s);
-    let (age_mean_ms, stale) = sample_ages(&rec.sample_age_s, 1.0 / target_hz);
+    let (age_mean_ms, stale) =
+        sample_ages(&rec.sample_age_s, Duration::from_secs_f64(1.0 / target_hz));
     let every = rec.t_s.len().div_ceil(MAX_POINTS);
     let gains = match req.controller {
         ControllerKind::Adrc => json!({"controller": "adrc", "omega_o": req.adrc.omega_o,
@@ -622,7 +626,7 @@ mod tests {
 
     #[test]
     fn readings_a_cycle_late_are_counted_and_many_of_them_get_advice() {
-        let period = 0.004;
+        let period = Duration::from_millis(4);
         let ages = [0.004, 0.0041, 0.0082, 0.004];
         let (mean_ms, stale) = sample_ages(&ages, period);
         assert!((mean_ms - 5.075).abs() < 1e-9, "{mean_ms}");

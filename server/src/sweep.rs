@@ -590,7 +590,7 @@ impl Program for SweepProgram {
         }
         // A reading a cycle late (its successor still on the wire) repeats the last one: it
         // makes no row and joins no window, so that the rows stay one per ESC reading.
-        let stale = sample.age_s > 1.5 * PERIOD.as_secs_f64();
+        let stale = crate::rig::is_stale(sample.age_s, PERIOD);
         match self.seq.phase() {
             Phase::Done => return None,
             Phase::Measure if !stale => self.window.push(*sample),
@@ -842,31 +842,16 @@ mod tests {
     }
 
     fn test_meta(plan: SweepPlan) -> RunMeta {
-        use stand_driver::runfile::{AirMeta, EscMeta, MotorMeta, OutcomeMeta, PropellerMeta};
+        use stand_driver::runfile::{MotorMeta, PropellerMeta};
         RunMeta {
-            format_version: 1,
             software_version: "test".into(),
             started: "2026-12-14T20:22:43.000Z".into(),
-            finished: None,
-            rig: "virtual".into(),
-            esc: "virtual".into(),
-            propeller: PropellerMeta {
-                name: "15x8".into(),
-                diameter_m: 0.381,
-                pitch_m: 0.2032,
-            },
-            motor: MotorMeta {
-                name: "at4125-540kv".into(),
-                pole_pairs: Some(7),
-            },
-            esc_info: EscMeta::default(),
-            air: AirMeta::default(),
-            plan,
-            limits: crate::rig::limits::for_prop("15x8"),
-            seed: None,
-            steps_completed: 0,
-            samples: 0,
-            outcome: OutcomeMeta::Running,
+            ..RunMeta::starting(
+                PropellerMeta::preset("15x8").expect("preset"),
+                MotorMeta::named("at4125-540kv"),
+                plan,
+                crate::rig::limits::for_prop("15x8"),
+            )
         }
     }
 

@@ -12,9 +12,11 @@ use api_common::*;
 use axum::http::StatusCode;
 use serde_json::{Value, json};
 
-/// True C_th of the presets, N/(r/min)² (stand-driver's virtual benches).
-const C_TH_15X8: f64 = 6.9225e-7;
-const C_TH_21X10: f64 = 2.8418e-6;
+/// True C_th of virtual bench `prop`, N/(r/min)².
+fn true_c_th(prop: &str) -> f64 {
+    use stand_driver::sim::{RigConfig, TrueParams};
+    TrueParams::new(&RigConfig::preset(prop, 1).unwrap()).c_th_n_per_rpm2
+}
 
 async fn mount(app: &axum::Router, session: &str, prop: &str) -> (StatusCode, Value) {
     call(
@@ -101,7 +103,8 @@ async fn the_virtual_rig_mounts_either_preset_and_both_are_identified_side_by_si
     // Identify picks the latest sweep of each propeller: both, each near its truth.
     let (s, v) = call(&app, "POST", "/api/identify", Some(ALICE), Some(json!({}))).await;
     assert_eq!(s, StatusCode::OK, "{v}");
-    for (prop, truth) in [("15x8", C_TH_15X8), ("21x10", C_TH_21X10)] {
+    for prop in ["15x8", "21x10"] {
+        let truth = true_c_th(prop);
         let c_th = v["propellers"][prop]["c_th"]["value"].as_f64().unwrap();
         assert!(
             (c_th / truth - 1.0).abs() < 0.1,

@@ -260,40 +260,25 @@ fn rig_run_meta(
     plan: &stand_driver::sweep::SweepPlan,
     started: std::time::SystemTime,
 ) -> Option<stand_driver::runfile::RunMeta> {
-    use stand_driver::runfile::{AirMeta, EscMeta, MotorMeta, OutcomeMeta, PropellerMeta};
-    let p = identify::propeller::Propeller::preset(prop)?;
-    let motor = match prop {
-        "21x10" => "u8-kv100",
-        _ => "at4125-540kv",
-    };
-    let pole_pairs = identify::motor::MotorParams::preset(motor).map(|m| m.pole_pairs);
-    Some(stand_driver::runfile::RunMeta {
-        format_version: 1,
+    use stand_driver::runfile::{EscMeta, MotorMeta, PropellerMeta, RunMeta};
+    let propeller = PropellerMeta::preset(prop)?;
+    let motor = MotorMeta::named(stand_driver::sim::bench::preset_motor(prop)?);
+    let label = st.info().label.clone();
+    Some(RunMeta {
         software_version: st.version.to_owned(),
         started: stand_driver::runfile::rfc3339_utc(started),
-        finished: None,
-        rig: st.info().label.clone(),
-        esc: st.info().label.clone(),
-        propeller: PropellerMeta {
-            name: prop.to_owned(),
-            diameter_m: p.diameter_m,
-            pitch_m: p.pitch_m,
-        },
-        motor: MotorMeta {
-            name: motor.to_owned(),
-            pole_pairs,
-        },
+        rig: label.clone(),
+        esc: label,
         esc_info: EscMeta {
             kind: "vesc".into(),
             ..EscMeta::default()
         },
-        air: AirMeta::default(),
-        plan: plan.clone(),
-        limits: crate::rig::limits::for_prop(prop),
-        seed: None,
-        steps_completed: 0,
-        samples: 0,
-        outcome: OutcomeMeta::Running,
+        ..RunMeta::starting(
+            propeller,
+            motor,
+            plan.clone(),
+            crate::rig::limits::for_prop(prop),
+        )
     })
 }
 

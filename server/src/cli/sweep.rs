@@ -269,18 +269,12 @@ fn propeller_meta(args: &Args) -> anyhow::Result<PropellerMeta> {
 }
 
 fn motor_meta(args: &Args) -> MotorMeta {
-    let preset_motor = match args.prop.as_str() {
-        "15x8" => Some("at4125-540kv"),
-        "21x10" => Some("u8-kv100"),
-        _ => None,
-    };
     let name = args
         .motor
-        .clone()
-        .or(preset_motor.map(str::to_owned))
-        .unwrap_or_else(|| "unknown".to_owned());
-    let pole_pairs = identify::motor::MotorParams::preset(&name).map(|m| m.pole_pairs);
-    MotorMeta { name, pole_pairs }
+        .as_deref()
+        .or(stand_driver::sim::bench::preset_motor(&args.prop))
+        .unwrap_or("unknown");
+    MotorMeta::named(name)
 }
 
 /// Asks the operator to arm, or refuses when nobody can answer.

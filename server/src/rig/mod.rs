@@ -61,6 +61,13 @@ pub struct Sample {
     pub age_s: f64,
 }
 
+/// Whether a reading `age_s` old is stale at cycle `period`: a cycle older than the one a
+/// pipelined reply normally has (its successor was still on the wire, so the cycle reused
+/// it).
+pub fn is_stale(age_s: f64, period: Duration) -> bool {
+    age_s > 1.5 * period.as_secs_f64()
+}
+
 /// A failure talking to the stand.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RigError {

@@ -25,6 +25,27 @@ pub struct MotorMeta {
     pub pole_pairs: Option<u32>,
 }
 
+impl PropellerMeta {
+    /// Propeller preset `name` (identify's: `15x8`, `21x10`), `None` for another name.
+    pub fn preset(name: &str) -> Option<Self> {
+        identify::propeller::Propeller::preset(name).map(|p| Self {
+            name: name.to_owned(),
+            diameter_m: p.diameter_m,
+            pitch_m: p.pitch_m,
+        })
+    }
+}
+
+impl MotorMeta {
+    /// Motor `name`, with its pole pairs when it is one of identify's presets.
+    pub fn named(name: &str) -> Self {
+        Self {
+            name: name.to_owned(),
+            pole_pairs: identify::motor::MotorParams::preset(name).map(|m| m.pole_pairs),
+        }
+    }
+}
+
 /// The ESC, as it identified itself.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct EscMeta {
@@ -129,6 +150,37 @@ pub struct RunMeta {
     pub samples: u64,
     /// How the run ended.
     pub outcome: OutcomeMeta,
+}
+
+impl RunMeta {
+    /// A run of `plan` under `limits` starting now: format 1, this version, on the
+    /// `virtual` rig and ESC, outcome `running`, nothing recorded yet. Callers replace what
+    /// they know better (addresses, ESC identification, air, seed).
+    pub fn starting(
+        propeller: PropellerMeta,
+        motor: MotorMeta,
+        plan: SweepPlan,
+        limits: Limits,
+    ) -> Self {
+        Self {
+            format_version: 1,
+            software_version: env!("CARGO_PKG_VERSION").to_owned(),
+            started: rfc3339_utc(std::time::SystemTime::now()),
+            finished: None,
+            rig: "virtual".to_owned(),
+            esc: "virtual".to_owned(),
+            propeller,
+            motor,
+            esc_info: EscMeta::default(),
+            air: AirMeta::default(),
+            plan,
+            limits,
+            seed: None,
+            steps_completed: 0,
+            samples: 0,
+            outcome: OutcomeMeta::Running,
+        }
+    }
 }
 
 /// `t` (since the Unix epoch) as RFC 3339 UTC with millisecond precision,

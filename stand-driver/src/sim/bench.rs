@@ -51,6 +51,16 @@ pub struct BenchConfig {
     pub dt_s: f64,
 }
 
+/// The motor (an identify preset) that propeller preset `prop` is flown on: the 15×8 on
+/// the T-Motor AT4125 540KV, the 21×10 on the T-Motor U8 KV100.
+pub fn preset_motor(prop: &str) -> Option<&'static str> {
+    match prop {
+        "15x8" => Some("at4125-540kv"),
+        "21x10" => Some("u8-kv100"),
+        _ => None,
+    }
+}
+
 impl BenchConfig {
     /// Names of the presets.
     pub const PRESET_NAMES: [&'static str; 2] = ["15x8", "21x10"];
@@ -60,9 +70,10 @@ impl BenchConfig {
     /// identify's presets; the battery resistance is that of a healthy LiPo of the size such
     /// a stand uses (≈ 3.5 mΩ per cell plus wiring).
     pub fn preset(name: &str) -> Option<Self> {
-        let (motor, prop, volts, r_int, capacity) = match name {
-            "15x8" => ("at4125-540kv", "15x8", 22.2, 0.025, 120.0),
-            "21x10" => ("u8-kv100", "21x10", 44.4, 0.045, 250.0),
+        let motor = preset_motor(name)?;
+        let (prop, volts, r_int, capacity) = match name {
+            "15x8" => ("15x8", 22.2, 0.025, 120.0),
+            "21x10" => ("21x10", 44.4, 0.045, 250.0),
             _ => return None,
         };
         Some(Self {

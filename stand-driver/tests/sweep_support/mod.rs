@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use stand_driver::client::{RigClient, Stand, VescClient};
 use stand_driver::protocol::vesc::Command;
-use stand_driver::runfile::{AirMeta, EscMeta, MotorMeta, OutcomeMeta, PropellerMeta, RunMeta};
+use stand_driver::runfile::{MotorMeta, PropellerMeta, RunMeta};
 use stand_driver::safety::Limits;
 use stand_driver::sim::{Rig, VirtualRig};
 use stand_driver::sweep::engine::{Arming, SweepConfig, SweepError, SweepReport, run_sweep};
@@ -71,29 +71,14 @@ pub async fn sweep_armed(stand: &mut Stand, cfg: &SweepConfig) -> Result<SweepRe
 /// Minimal run metadata for a plan.
 pub fn meta(plan: &SweepPlan) -> RunMeta {
     RunMeta {
-        format_version: 1,
         software_version: "test".into(),
         started: "2026-12-14T20:00:00.000Z".into(),
-        finished: None,
-        rig: "virtual".into(),
-        esc: "virtual".into(),
-        propeller: PropellerMeta {
-            name: "15x8".into(),
-            diameter_m: 0.381,
-            pitch_m: 0.2032,
-        },
-        motor: MotorMeta {
-            name: "at4125-540kv".into(),
-            pole_pairs: Some(7),
-        },
-        esc_info: EscMeta::default(),
-        air: AirMeta::default(),
-        plan: plan.clone(),
-        limits: Limits::default(),
-        seed: None,
-        steps_completed: 0,
-        samples: 0,
-        outcome: OutcomeMeta::Running,
+        ..RunMeta::starting(
+            PropellerMeta::preset("15x8").unwrap(),
+            MotorMeta::named("at4125-540kv"),
+            plan.clone(),
+            Limits::default(),
+        )
     }
 }
 
