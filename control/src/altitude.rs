@@ -16,7 +16,7 @@ use crate::pid::{Pid, PidParams};
 use crate::plant::{MAX_ROTORS, VehicleParams};
 
 /// Which controller runs both loops.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ControllerKind {
     /// Double-loop linear ADRC.

@@ -102,7 +102,7 @@ impl MonteCarloSpec {
 }
 
 /// 5th, 50th and 95th percentiles and the worst value of one metric.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Spread {
     /// 5th percentile.
     pub p5: f64,

@@ -251,7 +251,7 @@ pub struct Sample {
 }
 
 /// Figures of merit of one run.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Metrics {
     /// Mean |z − r| over the stable stage, m.
     pub mean_abs_error_m: f64,

@@ -92,7 +92,7 @@ pub enum ParamsError {
 }
 
 /// A whole parameter file.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ParamFile {
     /// Always [`FORMAT`].
@@ -110,7 +110,7 @@ pub struct ParamFile {
 }
 
 /// One identified propeller (and its motor).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PropellerParams {
     /// The propeller with its SI constants (`k_t` N/(rad/s)², `k_q` N·m/(rad/s)²); a
@@ -128,7 +128,7 @@ pub struct PropellerParams {
 
 /// The motor constants identification gave, each with its interval, and those it could
 /// not give, with the reason.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MotorConstants {
     /// Torque constant K_t, N·m/A.
@@ -601,6 +601,7 @@ mod tests {
             j_kg_m2: None,
             not_identifiable: vec![NotIdentifiable {
                 parameter: "j".into(),
+                symbol: "J".into(),
                 reason: "the sweep was slewed".into(),
             }],
             ..m.clone()

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::units::{M_PER_INCH, per_rad_s2_to_per_rpm2, per_rpm2_to_per_rad_s2};
 
 /// A fixed-pitch propeller with quadratic static thrust and drag torque.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Propeller {
     /// Name as sold, e.g. `15x8`.
     pub name: String,

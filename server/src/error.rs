@@ -1,16 +1,93 @@
-//! The API's error type and its JSON shape:
+//! The API's error type and its JSON shape, [`ErrorBody`]:
 //! `{"error": {"code": "snake_case", "message": "...", "field": "plan.count"}}` (`field`, the
-//! full path of the request field at fault, when there is one).
+//! full path of the request field at fault, when there is one; `retry_after_s` on a 429).
 //!
 //! Every handler returns [`ApiError`] on failure, and [`ApiJson`] replaces axum's `Json`
 //! extractor so that malformed bodies get the same shape with a message naming the field.
+//! The statuses: 400 the request does not match its schema (a type, an unknown field, a
+//! number outside its declared bounds); 422 it matches but its values do not fit together
+//! or this bench ([`RequestError`]); 409 the rig's state refuses it; 429 too many jobs.
 
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{FromRequest, Request};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde::de::DeserializeOwned;
-use serde_json::json;
+use serde::{Deserialize, Serialize};
+
+/// How long a request body may take to arrive, s: a client that sends its headers and then
+/// trickles (or never sends) the body is answered 408 and disconnected.
+pub const BODY_TIMEOUT_S: u64 = 10;
+
+/// The JSON body of every 4xx and 5xx answer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct ErrorBody {
+    /// What went wrong.
+    pub error: ErrorDetail,
+}
+
+/// The error of an [`ErrorBody`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct ErrorDetail {
+    /// Stable machine-readable code, e.g. `rig_busy`, `invalid_request`, `too_many_jobs`.
+    pub code: String,
+    /// What was wrong and what to do, naming the field or the resource.
+    pub message: String,
+    /// The full path of the request field at fault (`plan.count`, `speed_loop.omega_o`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub field: Option<String>,
+    /// On a 429: seconds after which a retry may succeed (also the `Retry-After` header).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub retry_after_s: Option<u64>,
+}
+
+/// A request that the API refuses for its values, naming the field: either a number outside
+/// the bounds its schema declares (400), or values that are each valid but do not fit
+/// together or this bench (422). Display is the message.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{message}")]
+pub struct RequestError {
+    /// The full path of the field (`adrc.omega_o`).
+    pub field: String,
+    /// What is wrong, with the bounds and the unit.
+    pub message: String,
+    /// Whether the schema says so (400) rather than the combination or the bench (422).
+    pub schema: bool,
+}
+
+impl RequestError {
+    /// `field` breaks its declared bounds.
+    pub fn bounds(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            message: message.into(),
+            schema: true,
+        }
+    }
+
+    /// `field` is valid alone but not with the rest of the request or on this bench.
+    pub fn combination(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            message: message.into(),
+            schema: false,
+        }
+    }
+}
+
+impl From<RequestError> for ApiError {
+    fn from(e: RequestError) -> Self {
+        let (status, code) = if e.schema {
+            (StatusCode::BAD_REQUEST, "invalid_request")
+        } else {
+            (StatusCode::UNPROCESSABLE_ENTITY, "invalid_values")
+        };
+        Self {
+            field: Some(e.field),
+            ..Self::new(status, code, e.message)
+        }
+    }
+}
 
 /// An API error: an HTTP status, a stable snake_case code and a human message.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -24,6 +101,8 @@ pub struct ApiError {
     pub message: String,
     /// The full path of the request field at fault (`plan.count`), when there is one.
     pub field: Option<String>,
+    /// Seconds after which a retry may succeed (429).
+    pub retry_after_s: Option<u64>,
 }
 
 /// The field a message names first (`plan.count: …`, `adrc.omega_o must …`), if it starts
@@ -48,6 +127,7 @@ impl ApiError {
             code,
             message: message.into(),
             field: None,
+            retry_after_s: None,
         }
     }
 
@@ -85,6 +165,34 @@ impl ApiError {
         Self::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", message)
     }
 
+    /// 422 `invalid_values` for `field`: valid alone, not with the rest or on this bench.
+    pub fn unprocessable(field: Option<String>, message: impl Into<String>) -> Self {
+        Self {
+            field,
+            ..Self::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_values", message)
+        }
+    }
+
+    /// 429 `too_many_jobs`: retry after `retry_after_s`.
+    pub fn too_many(message: impl Into<String>, retry_after_s: u64) -> Self {
+        Self {
+            retry_after_s: Some(retry_after_s),
+            ..Self::new(StatusCode::TOO_MANY_REQUESTS, "too_many_jobs", message)
+        }
+    }
+
+    /// The JSON body.
+    pub fn body(&self) -> ErrorBody {
+        ErrorBody {
+            error: ErrorDetail {
+                code: self.code.to_owned(),
+                message: self.message.clone(),
+                field: self.field.clone(),
+                retry_after_s: self.retry_after_s,
+            },
+        }
+    }
+
     /// 503 `unavailable`: the rig or a component is not there.
     pub fn unavailable(message: impl Into<String>) -> Self {
         Self::new(StatusCode::SERVICE_UNAVAILABLE, "unavailable", message)
@@ -93,12 +201,19 @@ impl ApiError {
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        let mut error = json!({"code": self.code, "message": self.message});
-        if let Some(f) = self.field {
-            error["field"] = json!(f);
+        let mut resp = (self.status, axum::Json(self.body())).into_response();
+        if let Some(s) = self.retry_after_s {
+            resp.headers_mut()
+                .insert(axum::http::header::RETRY_AFTER, s.into());
         }
-        let body = json!({ "error": error });
-        (self.status, axum::Json(body)).into_response()
+        // What is left of a body that timed out is not read: the connection cannot go on.
+        if self.status == StatusCode::REQUEST_TIMEOUT {
+            resp.headers_mut().insert(
+                axum::http::header::CONNECTION,
+                axum::http::HeaderValue::from_static("close"),
+            );
+        }
+        resp
     }
 }
 
@@ -168,8 +283,16 @@ where
                     .to_ascii_lowercase();
                 mime == "application/json" || mime.ends_with("+json")
             });
-        let bytes = axum::body::Bytes::from_request(req, state)
+        let read = axum::body::Bytes::from_request(req, state);
+        let bytes = tokio::time::timeout(std::time::Duration::from_secs(BODY_TIMEOUT_S), read)
             .await
+            .map_err(|_| {
+                ApiError::new(
+                    StatusCode::REQUEST_TIMEOUT,
+                    "request_timeout",
+                    format!("the request body did not arrive within {BODY_TIMEOUT_S} s"),
+                )
+            })?
             .map_err(|e| {
                 if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
                     too_large()

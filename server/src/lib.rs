@@ -9,15 +9,23 @@
 //! * [`jobs`], [`storage`]: job states and the persisted runs.
 //! * [`sweep`], [`speed_test`], [`speed_loop`]: the requests of what runs on the rig, and
 //!   control's controllers plugged into stand-driver's speed-test program.
+//! * [`simulation`]: the altitude simulation's request, computation and report.
+//! * [`bounds`]: the numeric bounds of every request, one definition for the check and
+//!   the description.
 //! * [`report`]: the self-contained HTML report of sweep runs (CLI and API).
-//! * [`api`], [`security`], [`error`], [`openapi`]: the HTTP side.
+//! * [`api`], [`security`], [`error`], [`openapi`], [`serve`]: the HTTP side (the routes,
+//!   the guards and sessions, the error body, the generated description, the connection
+//!   loop with its timeouts).
 
 pub mod api;
+pub mod bounds;
 pub mod error;
 pub mod jobs;
 pub mod openapi;
 pub mod report;
 pub mod security;
+pub mod serve;
+pub mod simulation;
 pub mod speed_loop;
 pub mod speed_test;
 pub mod storage;
@@ -131,6 +139,8 @@ pub struct AppState {
     pub storage: storage::Storage,
     /// Token and bound address.
     pub security: Arc<security::SecurityConfig>,
+    /// The session ids issued.
+    pub sessions: security::Sessions,
     /// Serialises rig jobs: one at a time, in order of arrival (tokio's mutex is fair).
     pub rig_queue: Arc<tokio::sync::Mutex<()>>,
     /// Serialises simulations (CPU-bound).
@@ -202,6 +212,7 @@ impl AppState {
             jobs: jobs::Jobs::new(),
             storage,
             security: Arc::new(security),
+            sessions: security::Sessions::new(),
             rig_queue: Arc::new(tokio::sync::Mutex::new(())),
             sim_queue: Arc::new(tokio::sync::Semaphore::new(1)),
             params: Arc::new(Mutex::new(params)),

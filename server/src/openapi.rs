@@ -1,215 +1,318 @@
-//! The OpenAPI 3.1 description served at `/api/openapi.json`, written by hand.
+//! The OpenAPI 3.1 description served at `/api/openapi.json`, generated with `utoipa`
+//! from the handlers' `#[utoipa::path]` attributes and the request and response types
+//! (their serde attributes give the required fields, `additionalProperties: false` and the
+//! enums; [`crate::bounds`] the numeric bounds). What this module adds by hand: the title
+//! and tags, the routes axum registers as wildcards or streams, the answers every route
+//! can give (401/403 of the guard, 408/413/415 of a body), the security schemes and the
+//! links from a creation to its resource.
+//!
+//! utoipa was chosen for being generated from the Rust types at compile time (no schema
+//! drifting from the code), maintained, and integrated with axum (`utoipa-axum` registers
+//! each route with its description, so an undocumented route is a visible exception).
 
-use serde_json::{Map, Value, json};
+use std::sync::OnceLock;
 
-fn op(summary: &str, body: Option<Value>, ok: &str) -> Value {
-    let mut o = json!({
-        "summary": summary,
-        "responses": {
-            ok: {"description": "success", "content": {"application/json": {"schema": {"type": "object"}}}},
-            "4XX": {"$ref": "#/components/responses/Error"},
-        }
-    });
-    if let Some(schema) = body {
-        o["requestBody"] = json!({"required": false,
-            "content": {"application/json": {"schema": schema}}});
-    }
-    o
-}
+use utoipa::OpenApi;
+use utoipa::openapi::path::{Operation, PathItem};
+use utoipa::openapi::response::{Response, ResponseBuilder};
+use utoipa::openapi::security::{ApiKey, ApiKeyValue, HttpAuthScheme, HttpBuilder, SecurityScheme};
+use utoipa::openapi::{Content, Ref, RefOr};
 
-fn id_param() -> Value {
-    json!([{"name": "id", "in": "path", "required": true, "schema": {"type": "string"}}])
-}
+use crate::api::api_routes;
+use crate::error::ErrorBody;
 
-fn num(desc: &str) -> Value {
-    json!({"type": "number", "description": desc})
-}
+/// The parts of the description that are not a route's.
+#[derive(OpenApi)]
+#[openapi(
+    info(
+        title = "thrustlab",
+        description = "The thrust bench's HTTP API: the rig (arm, manual duty, emergency stop), sweeps and speed tests on it, altitude simulations, stored runs and identification. Numbers are SI unless a field's name says otherwise (`_rpm`, `_pct`). Errors are `{\"error\": {\"code\", \"message\", \"field\"?}}`: 400 the request does not match this description, 422 it does but its values do not fit together or this bench, 409 the rig's state refuses it, 429 too many jobs. See docs/api.md.",
+        license(name = "MIT OR Apache-2.0"),
+    ),
+    paths(crate::api::runs::file),
+    components(schemas(ErrorBody)),
+    tags(
+        (name = "server", description = "Health and this description"),
+        (name = "rig", description = "The rig: state, arming, manual duty, emergency stop. Control is a 2 s lease renewed by each request of the controlling session"),
+        (name = "jobs", description = "Jobs queued or running"),
+        (name = "sweeps", description = "Propeller sweeps on the rig"),
+        (name = "speed tests", description = "Closed-loop speed steps (ADRC, PID) on the rig"),
+        (name = "simulations", description = "Double-loop altitude simulations and Monte Carlo studies"),
+        (name = "runs", description = "Stored runs and their files"),
+        (name = "identify", description = "Propeller and motor constants from stored sweeps"),
+    )
+)]
+struct ApiDoc;
 
-/// The document.
-pub fn document() -> Value {
-    // stand-driver's `SweepPlan`; every field is optional (`{}` is the default plan).
-    let plan = json!({"type": "object", "additionalProperties": false, "properties": {
-        "kind": {"enum": ["steps", "list", "ramp"], "description": "steps (default), list or ramp"},
-        "from": num("first command (steps, ramp; 0.1)"), "to": num("last command (steps, ramp; 0.9)"),
-        "count": {"type": "integer", "minimum": 1, "maximum": 200, "description": "steps (9)"},
-        "values": {"type": "array", "items": {"type": "number"}, "description": "commands (list)"},
-        "duration_s": num("ramp duration, s (ramp)"),
-        "bins": {"type": "integer", "description": "summary windows (ramp; 20)"},
-        "unit": {"enum": ["duty", "throttle_us"], "description": "duty 0..1 (default) or µs"},
-        "settle_s": num("settling per step, s (1.5)"), "measure_s": num("window per step, s (1.0)"),
-        "cooldown_s": num("time at zero after each step, s (0)"),
-        "slew_per_s": num("largest command change per second (0.5 duty/s when omitted)"),
-        "up_down": {"type": "boolean", "description": "back down the same steps (false)"},
-        "repeats": {"type": "integer", "minimum": 1, "description": "passes (1)"}}});
-    let sweep = json!({"type": "object", "additionalProperties": false, "properties": {
-        "prop": {"type": "string"}, "plan": plan, "label": {"type": "string"},
-        "unslewed": {"type": "boolean", "description": "duty steps without the default 0.5/s slew limit (identifies J)"}}});
-    let speed = json!({"type": "object", "additionalProperties": false, "properties": {
-        "controller": {"enum": ["adrc", "pid"]},
-        "adrc": {"type": "object", "properties": {"omega_o": num("rad/s (150)"),
-            "omega_c": num("rad/s (30)"), "b0": num("(rad/s²)/V (K_t/(J R_a): identified motor constants, else the rig's; see /api/speed-tests/defaults)"),
-            "order": {"const": 1}}},
-        "pid": {"type": "object", "properties": {"kp": num("V/(rad/s)"), "ki": num("V/rad"),
-            "kd": num("V/(rad/s²)")}},
-        "step": {"type": "object", "properties": {"from_rpm": num("r/min (2000)"),
-            "to_rpm": num("r/min (5000)"), "hold_s": num("s (2)"), "pre_s": num("s (1)")}},
-        "rate_hz": num("50..1000 (500 virtual)"), "label": {"type": "string"}}});
-    let mut paths = Map::new();
-    let mut add = |path: &str, v: Value| {
-        paths.insert(path.to_owned(), v);
-    };
-    add(
-        "/api/health",
-        json!({"get": op("Liveness, version and rig", None, "200")}),
-    );
-    add(
-        "/api/openapi.json",
-        json!({"get": op("This document", None, "200")}),
-    );
-    add(
-        "/api/rig",
-        json!({"get": op("Rig state: armed, cutoff, controller, you_control, duty, latest sample", None, "200")}),
-    );
-    add(
-        "/api/rig/arm",
-        json!({"post": op("Arm; the caller becomes the controller (409 rig_busy otherwise)",
-        Some(json!({"type": "object", "required": ["confirm"], "properties": {"confirm": {"const": true}}})), "200")}),
-    );
-    for (p, s) in [
-        (
-            "/api/rig/disarm",
-            "Stop, zero duty, disarm, release control",
-        ),
-        (
-            "/api/rig/estop",
-            "Emergency stop from anyone; latches a cutoff",
-        ),
-        ("/api/rig/tare", "Zero the load cell (motor at rest)"),
-        (
-            "/api/rig/clear",
-            "Clear the latched cutoff (stays disarmed)",
-        ),
-    ] {
-        add(p, json!({"post": op(s, None, "200")}));
-    }
-    add(
-        "/api/rig/duty",
-        json!({"post": op("Manual duty while armed and idle",
-        Some(json!({"type": "object", "required": ["duty"], "properties": {"duty": num("0..1")}})), "200")}),
-    );
-    add(
-        "/api/rig/mount",
-        json!({"post": op("Mount a propeller preset (with its motor) on the virtual rig; motor at rest, no job",
-        Some(json!({"type": "object", "required": ["prop"], "properties": {"prop": {"type": "string", "enum": ["15x8", "21x10"]}}})), "200")}),
-    );
-    add(
-        "/api/stream",
-        json!({"get": {"summary": "Server-Sent Events: `telemetry` (50 Hz, seq) and `job`",
-        "responses": {"200": {"description": "event stream", "content": {"text/event-stream": {}}}}}}),
-    );
-    add(
-        "/api/jobs",
-        json!({"get": op("Jobs of this process not yet ended", None, "200")}),
-    );
-    add(
-        "/api/sweeps",
-        json!({"post": op("Start a sweep (rig armed by you)", Some(sweep), "202")}),
-    );
-    add(
-        "/api/sweeps/{id}",
-        json!({"parameters": id_param(),
-        "get": op("Sweep status and result", None, "200"),
-        "delete": op("Cancel (motor to zero)", None, "200")}),
-    );
-    add(
-        "/api/speed-tests",
-        json!({"post": op("Start a closed-loop speed step (rig armed by you)", Some(speed), "202")}),
-    );
-    add(
-        "/api/speed-tests/defaults",
-        json!({"get": op("Defaults of a speed test: b0 ((rad/s²)/V), b0_source (identified | rig preset), b0_params_id, b0_note, rate_hz, supply_v, max_rpm", None, "200")}),
-    );
-    add(
-        "/api/speed-tests/{id}",
-        json!({"parameters": id_param(),
-        "get": op("Speed-test status and result (series, metrics, rate_hz, jitter_ms, b0_source: request | identified | rig preset, b0_params_id)", None, "200"),
-        "delete": op("Cancel (motor to zero)", None, "200")}),
-    );
-    let sim = json!({"type": "object", "additionalProperties": false, "properties": {
-        "scenario": {"enum": ["case1", "case2", "flight-test"]},
-        "controller": {"enum": ["both", "adrc", "pid"]},
-        "speed_loop": {"type": "object", "properties": {"omega_o": num("rad/s"),
-            "omega_c": num("rad/s"), "b0": num("(rad/s²)/V")}},
-        "monte_carlo": {"type": ["object", "null"], "properties": {
-            "runs": {"type": "integer", "minimum": 1, "maximum": 5000},
-            "seed": {"type": "integer"}}},
-        "label": {"type": "string"}}});
-    add(
-        "/api/simulations",
-        json!({"post": op("Start an altitude simulation (ADRC and/or PID, optional Monte Carlo)", Some(sim), "202")}),
-    );
-    add(
-        "/api/simulations/{id}",
-        json!({"parameters": id_param(),
-        "get": op("Simulation status and result (metrics, series ≤ 2000 points, Monte Carlo envelope)", None, "200"),
-        "delete": op("Cancel: the Monte Carlo stops after the simulations in flight (one per core), the job ends `cancelled`, the result is discarded", None, "200")}),
-    );
-    add(
-        "/api/runs",
-        json!({"get": op("Stored runs, newest first", None, "200")}),
-    );
-    add(
-        "/api/runs/{id}",
-        json!({"parameters": id_param(),
-        "get": op("Run metadata, result and downloads [{name, url}]", None, "200"),
-        "delete": op("Delete the run and its folder (rig files included)", None, "200")}),
-    );
-    add(
-        "/api/runs/{id}/files/{name}",
-        json!({"parameters": [
-        {"name": "id", "in": "path", "required": true, "schema": {"type": "string"}},
-        {"name": "name", "in": "path", "required": true, "schema": {"type": "string"},
-         "description": "a file the run lists: steps.csv, series.csv, run.json, or a sweep's rig/raw.csv, rig/summary.csv, rig/run.json (the / may be sent as %2F)"}],
-        "get": {"summary": "Download a run file (CSV or JSON)", "responses": {"200": {"description": "file"},
-        "404": {"$ref": "#/components/responses/Error"}}}}),
-    );
-    add(
-        "/api/runs/{id}/report",
-        json!({"parameters": [
-        {"name": "id", "in": "path", "required": true, "schema": {"type": "string"}},
-        {"name": "mass_kg", "in": "query", "required": false, "schema": {"type": "number"},
-         "description": "vehicle take-off mass, kg, for the exports' hover values (with rotors)"},
-        {"name": "rotors", "in": "query", "required": false, "schema": {"type": "integer"}}],
-        "get": {"summary": "The sweep's self-contained, printable HTML report (setup, air, plan, steps, curves with fits and 95 % bands, constants, diagnostics, exports)",
-        "responses": {"200": {"description": "text/html"}, "404": {"$ref": "#/components/responses/Error"},
-        "409": {"$ref": "#/components/responses/Error"}}}}),
-    );
-    add(
-        "/api/identify",
-        json!({"post": op("Fit C_th and C_q per propeller from sweep runs, and the motor (K_t, K_e, R_a, I0, J with 95 % intervals, refusals with reasons) from their rig files",
-        Some(json!({"type": "object", "properties": {"runs": {"type": "array", "items": {"type": "string"}}}})), "200")}),
-    );
-    add(
-        "/api/params/latest",
-        json!({"get": {"summary": "The current parameters: the last identified, kept across restarts",
-        "responses": {"200": {"description": "the parameter file"}, "404": {"$ref": "#/components/responses/Error"}}}}),
-    );
-    add(
-        "/api/params/{id}",
-        json!({"parameters": id_param(), "get": op("A parameter file", None, "200")}),
-    );
-    json!({
-        "openapi": "3.1.0",
-        "info": {"title": "thrustlab", "version": env!("CARGO_PKG_VERSION"),
-            "description": "Thrust bench dashboard API. SI units; the unit is in every key."},
-        "paths": paths,
-        "components": {
-            "securitySchemes": {"bearer": {"type": "http", "scheme": "bearer",
-                "description": "required when the server is bound beyond loopback"}},
-            "responses": {"Error": {"description": "error", "content": {"application/json": {"schema": {
-                "type": "object", "required": ["error"], "properties": {"error": {"type": "object",
-                "required": ["code", "message"], "properties": {"code": {"type": "string"},
-                "message": {"type": "string"}}}}}}}}}
-        }
+/// The description as JSON (built once).
+pub fn document() -> &'static serde_json::Value {
+    static DOC: OnceLock<serde_json::Value> = OnceLock::new();
+    DOC.get_or_init(|| {
+        let mut v = serde_json::to_value(build()).unwrap_or_default();
+        finish_json(&mut v);
+        v
     })
+}
+
+/// What utoipa's model cannot say: a request body that may be left out (every field of
+/// it is optional: an empty body is `{}`), and links (utoipa 5.5 writes a link's
+/// `operationId` as `operation_id`).
+fn finish_json(doc: &mut serde_json::Value) {
+    use serde_json::Value;
+    let schemas = doc["components"]["schemas"].clone();
+    let Some(paths) = doc.get_mut("paths").and_then(Value::as_object_mut) else {
+        return;
+    };
+    for item in paths.values_mut() {
+        let Some(item) = item.as_object_mut() else {
+            continue;
+        };
+        for op in item.values_mut() {
+            if let Some(body) = op.get_mut("requestBody") {
+                let schema = &body["content"]["application/json"]["schema"];
+                let target = schema["$ref"]
+                    .as_str()
+                    .and_then(|r| r.rsplit('/').next())
+                    .map(|name| &schemas[name]);
+                let optional = target.is_some_and(|t| {
+                    t["required"].as_array().is_none_or(|r| r.is_empty())
+                });
+                body["required"] = Value::Bool(!optional);
+            }
+            let Some(responses) = op.get_mut("responses").and_then(Value::as_object_mut) else {
+                continue;
+            };
+            for resp in responses.values_mut() {
+                let Some(links) = resp.get_mut("links").and_then(Value::as_object_mut) else {
+                    continue;
+                };
+                for link in links.values_mut() {
+                    if let Some(o) = link.as_object_mut()
+                        && let Some(id) = o.remove("operation_id")
+                    {
+                        o.insert("operationId".into(), id);
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn error_response(description: &str) -> RefOr<Response> {
+    RefOr::T(
+        ResponseBuilder::new()
+            .description(description)
+            .content(
+                "application/json",
+                Content::new(Some(RefOr::Ref(Ref::from_schema_name("ErrorBody")))),
+            )
+            .build(),
+    )
+}
+
+/// Adds `status` to `op` unless it has its own.
+fn add(op: &mut Operation, status: &str, description: &str) {
+    op.responses
+        .responses
+        .entry(status.to_owned())
+        .or_insert_with(|| error_response(description));
+}
+
+fn operations(item: &mut PathItem) -> Vec<&mut Operation> {
+    [
+        &mut item.get,
+        &mut item.post,
+        &mut item.put,
+        &mut item.patch,
+        &mut item.delete,
+    ]
+    .into_iter()
+    .filter_map(|o| o.as_mut())
+    .collect()
+}
+
+fn build() -> utoipa::openapi::OpenApi {
+    let mut doc = ApiDoc::openapi();
+    // The file route's description is written for `/runs/{id}/files/{name}`.
+    let files = std::mem::take(&mut doc.paths.paths);
+    let mut routes = utoipa_axum::router::OpenApiRouter::<crate::AppState>::with_openapi(doc)
+        .nest("/api", api_routes())
+        .into_openapi();
+    for (path, item) in files {
+        routes.paths.paths.insert(format!("/api{path}"), item);
+    }
+    let mut doc = routes;
+    doc.info.version = env!("CARGO_PKG_VERSION").to_owned();
+    for item in doc.paths.paths.values_mut() {
+        for op in operations(item) {
+            add(
+                op,
+                "401",
+                "The server needs its access token (`token_required`)",
+            );
+            add(
+                op,
+                "403",
+                "A Host or Origin that is not this server's (`forbidden_host`, `forbidden_origin`)",
+            );
+            if op.request_body.is_some() {
+                add(op, "408", "The body did not arrive in time (`request_timeout`)");
+                add(op, "413", "The body is larger than 64 KiB (`payload_too_large`)");
+                add(op, "415", "The body is not `application/json` (`unsupported_media_type`)");
+            }
+        }
+    }
+    let components = doc.components.get_or_insert_with(Default::default);
+    components.add_security_scheme(
+        "token",
+        SecurityScheme::Http(
+            HttpBuilder::new()
+                .scheme(HttpAuthScheme::Bearer)
+                .description(Some(
+                    "The access token (`--token`), required when the server listens beyond loopback",
+                ))
+                .build(),
+        ),
+    );
+    components.add_security_scheme(
+        "session",
+        SecurityScheme::ApiKey(ApiKey::Header(ApiKeyValue::with_description(
+            crate::security::SESSION_HEADER,
+            "A session id this server issued (the `X-Thrustlab-Session` header of any answer to a request without one); it identifies who controls the rig",
+        ))),
+    );
+    components.add_security_scheme(
+        "session_cookie",
+        SecurityScheme::ApiKey(ApiKey::Cookie(ApiKeyValue::with_description(
+            crate::security::SESSION_COOKIE,
+            "The browser's session cookie (HttpOnly, SameSite=Strict)",
+        ))),
+    );
+    doc.security = Some(vec![
+        utoipa::openapi::security::SecurityRequirement::default(),
+        utoipa::openapi::security::SecurityRequirement::new("session", Vec::<String>::new()),
+        utoipa::openapi::security::SecurityRequirement::new("token", Vec::<String>::new()),
+    ]);
+    add_stream(&mut doc);
+    add_links(&mut doc);
+    doc
+}
+
+/// `GET /api/stream`: Server-Sent Events.
+fn add_stream(doc: &mut utoipa::openapi::OpenApi) {
+    let op = utoipa::openapi::path::OperationBuilder::new()
+        .summary(Some("Live telemetry (50 Hz) and job events"))
+        .description(Some(
+            "Server-Sent Events: `telemetry` (the rig's readings, a `seq` that counts every record: a gap is what a slow reader skipped) and `job` (a JobEvent). Open jobs are announced first. A stream does not renew the control lease.",
+        ))
+        .tag("rig")
+        .operation_id(Some("stream"))
+        .response(
+            "200",
+            ResponseBuilder::new()
+                .description("The event stream")
+                .content(
+                    "text/event-stream",
+                    Content::new(Some(RefOr::T(utoipa::openapi::Schema::Object(
+                        utoipa::openapi::ObjectBuilder::new()
+                            .schema_type(utoipa::openapi::schema::Type::String)
+                            .build(),
+                    )))),
+                )
+                .build(),
+        )
+        .response("401", error_response("The server needs its access token"))
+        .response("403", error_response("A Host that is not this server's"))
+        .build();
+    doc.paths.paths.insert(
+        "/api/stream".into(),
+        PathItem::new(utoipa::openapi::HttpMethod::Get, op),
+    );
+}
+
+/// The links from each `POST` that creates a job to reading, cancelling and deleting it
+/// (stateful clients and fuzzers follow them).
+fn add_links(doc: &mut utoipa::openapi::OpenApi) {
+    use utoipa::openapi::link::LinkBuilder;
+    for (collection, tag) in [
+        ("sweeps", "Sweep"),
+        ("speed-tests", "SpeedTest"),
+        ("simulations", "Simulation"),
+    ] {
+        let Some(post) = doc
+            .paths
+            .paths
+            .get_mut(&format!("/api/{collection}"))
+            .and_then(|i| i.post.as_mut())
+        else {
+            continue;
+        };
+        let Some(RefOr::T(accepted)) = post.responses.responses.get_mut("202") else {
+            continue;
+        };
+        for (name, op) in [
+            (format!("Get{tag}"), "get"),
+            (format!("Cancel{tag}"), "cancel"),
+            (format!("Delete{tag}"), "delete"),
+        ] {
+            let operation_id = match op {
+                "get" => get_operation_id(collection),
+                "cancel" => cancel_operation_id(collection),
+                _ => delete_operation_id(collection),
+            };
+            accepted.links.insert(
+                name,
+                RefOr::T(
+                    LinkBuilder::new()
+                        .operation_id(operation_id)
+                        .parameter("id", "$response.body#/id")
+                        .description("The job this request created")
+                        .build(),
+                ),
+            );
+        }
+    }
+    // A run is a finished job: its id reads the run.
+    if let Some(RefOr::T(ok)) = doc
+        .paths
+        .paths
+        .get_mut("/api/simulations/{id}")
+        .and_then(|i| i.get.as_mut())
+        .and_then(|o| o.responses.responses.get_mut("200"))
+    {
+        ok.links.insert(
+            "GetRun".into(),
+            RefOr::T(
+                LinkBuilder::new()
+                    .operation_id("get_run")
+                    .parameter("id", "$response.body#/id")
+                    .description("The stored run of this job (once it has ended)")
+                    .build(),
+            ),
+        );
+    }
+}
+
+fn get_operation_id(collection: &str) -> &'static str {
+    match collection {
+        "sweeps" => "get_sweep",
+        "speed-tests" => "get_speed_test",
+        _ => "get_simulation",
+    }
+}
+
+fn cancel_operation_id(collection: &str) -> &'static str {
+    match collection {
+        "sweeps" => "cancel_sweep",
+        "speed-tests" => "cancel_speed_test",
+        _ => "cancel_simulation",
+    }
+}
+
+fn delete_operation_id(collection: &str) -> &'static str {
+    match collection {
+        "sweeps" => "delete_sweep",
+        "speed-tests" => "delete_speed_test",
+        _ => "delete_simulation",
+    }
 }

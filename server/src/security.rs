@@ -1,8 +1,16 @@
 //! Request guards: the access token (required when bound beyond loopback), the `Host` check
 //! against DNS rebinding, the `Origin` check on actuating requests (CSRF), and the session
-//! cookie that identifies who controls the rig (each of its requests renews its lease).
+//! that identifies who controls the rig (each of its requests renews its lease).
+//!
+//! Sessions are issued by the server ([`Sessions`]): 128 random bits, sent as an HttpOnly,
+//! SameSite=Strict cookie and in the `X-Thrustlab-Session` header of the answer. A request
+//! is of a session only if it carries an id this process issued (compared in constant
+//! time); no answer shows another session's id, so nothing a viewer can read gives control.
 
+use std::collections::HashMap;
+use std::hash::{Hash, Hasher};
 use std::net::SocketAddr;
+use std::sync::{Arc, Mutex, PoisonError};
 
 use axum::extract::{Request, State};
 use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
@@ -74,6 +82,90 @@ impl SecurityConfig {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Session(pub String);
 
+/// Most sessions remembered; beyond, the one seen least recently is forgotten (a client
+/// that comes back gets a new id).
+pub const MAX_SESSIONS: usize = 4096;
+
+/// A session id as a map key: equality in constant time (the map's hash is keyed with
+/// random keys, so its buckets tell an attacker nothing either).
+#[derive(Debug, Clone, Eq)]
+struct Key(String);
+
+impl PartialEq for Key {
+    fn eq(&self, other: &Self) -> bool {
+        stand_driver::runtime::lease::constant_time_eq(self.0.as_bytes(), other.0.as_bytes())
+    }
+}
+
+impl Hash for Key {
+    fn hash<H: Hasher>(&self, state: &mut H) {
+        self.0.hash(state);
+    }
+}
+
+#[derive(Debug, Default)]
+struct Known {
+    /// Id → when it was last seen (a counter).
+    ids: HashMap<Key, u64>,
+    clock: u64,
+}
+
+/// The session ids this process has issued. Cheap to clone.
+#[derive(Debug, Clone, Default)]
+pub struct Sessions {
+    inner: Arc<Mutex<Known>>,
+}
+
+impl Sessions {
+    /// No sessions yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Known> {
+        self.inner.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// A new session id: 128 random bits in hex.
+    pub fn issue(&self) -> String {
+        let id = format!(
+            "{:016x}{:016x}",
+            rand::random::<u64>(),
+            rand::random::<u64>()
+        );
+        self.admit(&id);
+        id
+    }
+
+    /// Admits `id`, chosen by the program that embeds the server (a test, a launcher that
+    /// hands a script its id), as if issued.
+    pub fn admit(&self, id: &str) {
+        let mut g = self.lock();
+        g.clock += 1;
+        let now = g.clock;
+        g.ids.insert(Key(id.to_owned()), now);
+        if g.ids.len() > MAX_SESSIONS
+            && let Some(oldest) = g.ids.iter().min_by_key(|(_, t)| **t).map(|(k, _)| k.clone())
+        {
+            g.ids.remove(&oldest);
+        }
+    }
+
+    /// Whether `id` was issued here (and not forgotten); marks it seen.
+    pub fn touch(&self, id: &str) -> bool {
+        let mut g = self.lock();
+        g.clock += 1;
+        let now = g.clock;
+        match g.ids.get_mut(&Key(id.to_owned())) {
+            Some(t) => {
+                *t = now;
+                true
+            }
+            None => false,
+        }
+    }
+}
+
 /// One cookie's value from the `Cookie` headers.
 pub fn cookie(headers: &HeaderMap, name: &str) -> Option<String> {
     headers
@@ -88,11 +180,7 @@ pub fn cookie(headers: &HeaderMap, name: &str) -> Option<String> {
 
 /// Equality that takes the same time wherever the first difference is.
 fn same(a: &str, b: &str) -> bool {
-    a.len() == b.len()
-        && a.bytes()
-            .zip(b.bytes())
-            .fold(0u8, |acc, (x, y)| acc | (x ^ y))
-            == 0
+    stand_driver::runtime::lease::constant_time_eq(a.as_bytes(), b.as_bytes())
 }
 
 fn valid_session(s: &str) -> bool {
@@ -186,28 +274,38 @@ pub async fn guard(State(state): State<AppState>, mut req: Request, next: Next) 
             );
         }
     }
-    let existing = cookie(headers, SESSION_COOKIE)
-        .or_else(|| {
-            headers
-                .get(SESSION_HEADER)
-                .and_then(|v| v.to_str().ok())
-                .map(str::to_owned)
-        })
-        .filter(|s| valid_session(s));
-    let (session, fresh) = match existing {
+    // A cookie the server does not know (it restarted) is replaced silently: the browser
+    // takes the new one. A header is a script's: it is told what happened.
+    let from_cookie = cookie(headers, SESSION_COOKIE);
+    let from_header = headers
+        .get(SESSION_HEADER)
+        .and_then(|v| v.to_str().ok())
+        .map(str::to_owned);
+    let known = |s: &Option<String>| {
+        s.as_deref()
+            .filter(|s| valid_session(s) && state.sessions.touch(s))
+            .map(str::to_owned)
+    };
+    let (session, fresh) = match known(&from_cookie).or_else(|| known(&from_header)) {
         Some(s) => (s, false),
-        None => (
-            format!(
-                "{:016x}{:016x}",
-                rand::random::<u64>(),
-                rand::random::<u64>()
-            ),
-            true,
-        ),
+        None if from_header.is_some() && from_cookie.is_none() => {
+            let id = state.sessions.issue();
+            let mut resp = ApiError::new(
+                StatusCode::UNAUTHORIZED,
+                "unknown_session",
+                "X-Thrustlab-Session is not a session this server issued (it restarted, or the id was made up): use the id in this answer's X-Thrustlab-Session header",
+            )
+            .into_response();
+            if let Ok(v) = HeaderValue::from_str(&id) {
+                resp.headers_mut().insert(SESSION_HEADER, v);
+            }
+            return resp;
+        }
+        None => (state.sessions.issue(), true),
     };
     // Every request of the controlling session renews its lease on the rig, except the
     // event stream: an open stream is no sign that the client still lives.
-    if !fresh && req.uri().path() != "/api/stream" {
+    if req.uri().path() != "/api/stream" {
         state.rig.renew(&session);
     }
     req.extensions_mut().insert(Session(session.clone()));
@@ -216,6 +314,9 @@ pub async fn guard(State(state): State<AppState>, mut req: Request, next: Next) 
         let c = format!("{SESSION_COOKIE}={session}; Path=/; HttpOnly; SameSite=Strict");
         if let Ok(v) = HeaderValue::from_str(&c) {
             resp.headers_mut().append(header::SET_COOKIE, v);
+        }
+        if let Ok(v) = HeaderValue::from_str(&session) {
+            resp.headers_mut().insert(SESSION_HEADER, v);
         }
     }
     resp
@@ -272,6 +373,20 @@ mod tests {
         };
         assert!(!open.host_allowed("bench-pc.local:8080"));
         assert!(!SecurityConfig::loopback(8080).host_allowed("evil.example:8080"));
+    }
+
+    #[test]
+    fn only_issued_sessions_are_known_and_the_oldest_is_forgotten() {
+        let s = Sessions::new();
+        let a = s.issue();
+        assert_eq!(a.len(), 32, "128 bits in hex");
+        assert!(s.touch(&a));
+        assert!(!s.touch("0123456789abcdef0123456789abcdef"));
+        assert_ne!(s.issue(), a);
+        for _ in 0..MAX_SESSIONS {
+            s.issue();
+        }
+        assert!(!s.touch(&a), "forgotten once the least recently seen");
     }
 
     #[test]

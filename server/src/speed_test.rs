@@ -11,10 +11,12 @@ use serde::{Deserialize, Serialize};
 use stand_driver::program::speed_test::MAX_DURATION_S;
 use stand_driver::program::{SpeedTestResult, StepSpec};
 
+use crate::bounds::Bound;
+use crate::error::RequestError;
 use crate::speed_loop::{self, SpeedController};
 
 /// Which controller.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ControllerKind {
     /// First-order linear ADRC.
@@ -25,7 +27,7 @@ pub enum ControllerKind {
 }
 
 /// Where the default ADRC input gain came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 pub enum B0Source {
     /// The request's own `adrc.b0`.
     #[serde(rename = "request")]
@@ -92,17 +94,96 @@ pub fn default_b0(params: Option<&ParamFile>, prop: &str, rig_b0: f64) -> Defaul
     }
 }
 
+/// The bounds of a speed test's numbers, each once (the check and the API description).
+pub mod limits {
+    use crate::bounds::Bound;
+    use stand_driver::program::speed_test::MAX_DURATION_S;
+
+    /// Observer bandwidth ω_o, rad/s.
+    pub const OMEGA_O: Bound = Bound::left_open(0.0, 5000.0, "rad/s");
+    /// Controller bandwidth ω_c, rad/s.
+    pub const OMEGA_C: Bound = Bound::left_open(0.0, 1000.0, "rad/s");
+    /// Input gain b₀, (rad/s²)/V.
+    pub const B0: Bound = Bound::left_open(0.0, 100_000.0, "(rad/s²)/V");
+    /// Proportional gain, V/(rad/s).
+    pub const KP: Bound = Bound::closed(0.0, 10.0, "V/(rad/s)");
+    /// Integral gain, V/rad.
+    pub const KI: Bound = Bound::closed(0.0, 1000.0, "V/rad");
+    /// Derivative gain, V/(rad/s²).
+    pub const KD: Bound = Bound::closed(0.0, 1.0, "V/(rad/s²)");
+    /// A step's speeds, r/min (the bench's own range is narrower: 90 % of its speed limit).
+    pub const SPEED: Bound = Bound::closed(0.0, 30_000.0, "r/min");
+    /// Time after the step, s.
+    pub const HOLD: Bound = Bound::left_open(0.0, MAX_DURATION_S, "s");
+    /// Spin-up time before the step, s.
+    pub const PRE: Bound = Bound::closed(0.0, MAX_DURATION_S, "s");
+    /// Loop rate, Hz.
+    pub const RATE: Bound = Bound::closed(50.0, 1000.0, "Hz");
+}
+
+mod schemas {
+    use super::limits::*;
+    use utoipa::openapi::Object;
+
+    pub fn omega_o() -> Object {
+        OMEGA_O.schema("Observer bandwidth ω_o, rad/s (150)")
+    }
+    pub fn omega_c() -> Object {
+        OMEGA_C.schema("Controller bandwidth ω_c, rad/s (30)")
+    }
+    pub fn b0() -> Object {
+        B0.nullable_schema(
+            "Input gain b₀, (rad/s²)/V (K_t/(J R_a) of the identified motor, else the rig's: GET /api/speed-tests/defaults)",
+        )
+    }
+    pub fn order() -> Object {
+        utoipa::openapi::schema::ObjectBuilder::new()
+            .schema_type(utoipa::openapi::schema::Type::Integer)
+            .enum_values(Some([1]))
+            .description(Some("Observer order (only 1)"))
+            .build()
+    }
+    pub fn kp() -> Object {
+        KP.nullable_schema("Proportional gain, V/(rad/s) (ω_c/b₀ when left out)")
+    }
+    pub fn ki() -> Object {
+        KI.nullable_schema("Integral gain, V/rad (k_p ω_c/3 when left out)")
+    }
+    pub fn kd() -> Object {
+        KD.nullable_schema("Derivative gain, V/(rad/s²) (0)")
+    }
+    pub fn from_rpm() -> Object {
+        SPEED.nullable_schema("Speed before the step, r/min (20 % of the bench's speed limit); at most 90 % of the bench's speed limit (422 above)")
+    }
+    pub fn to_rpm() -> Object {
+        SPEED.nullable_schema("Speed after the step, r/min (45 % of the bench's speed limit); at most 90 % of it, and not from_rpm (422)")
+    }
+    pub fn hold_s() -> Object {
+        HOLD.nullable_schema("Time after the step, s (2); pre_s + hold_s at most 30 s (422)")
+    }
+    pub fn pre_s() -> Object {
+        PRE.nullable_schema("Time before the step (spin-up to from_rpm), s (1)")
+    }
+    pub fn rate_hz() -> Object {
+        RATE.nullable_schema("Loop rate, Hz (the rig's: 500 virtual, 250 over a VESC UART)")
+    }
+}
+
 /// ADRC gains; `b0` defaults to `K_t / (J R_a)` (see [`default_b0`]).
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct AdrcGains {
     /// Observer bandwidth ω_o, rad/s, in (0, 5000].
+    #[schema(schema_with = schemas::omega_o)]
     pub omega_o: f64,
     /// Controller bandwidth ω_c, rad/s, in (0, 1000].
+    #[schema(schema_with = schemas::omega_c)]
     pub omega_c: f64,
     /// Input gain b₀, (rad/s²)/V, in (0, 100 000].
+    #[schema(schema_with = schemas::b0)]
     pub b0: Option<f64>,
     /// Order (only 1).
+    #[schema(schema_with = schemas::order)]
     pub order: u8,
 }
 
@@ -119,14 +200,17 @@ impl Default for AdrcGains {
 
 /// PID gains in SI (error in rad/s, output in V). A gain left out takes the bench's default
 /// ([`PidGains::resolved`]).
-#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct PidGains {
     /// Proportional gain, V/(rad/s), in [0, 10].
+    #[schema(schema_with = schemas::kp)]
     pub kp: Option<f64>,
     /// Integral gain, V/rad, in [0, 1000].
+    #[schema(schema_with = schemas::ki)]
     pub ki: Option<f64>,
     /// Derivative gain, V/(rad/s²), in [0, 1].
+    #[schema(schema_with = schemas::kd)]
     pub kd: Option<f64>,
 }
 
@@ -135,8 +219,8 @@ const DEFAULT_OMEGA_C: f64 = 30.0;
 
 impl PidGains {
     /// The gains, those left out from the plant gain `b0`: a proportional gain that gives
-    /// the ADRC's default bandwidth (`k_p = ω_c / b₀`) and an integral corner a decade below
-    /// the 30 rad/s bandwidth... at ω_c/3 (`k_i = k_p ω_c / 3`), no derivative.
+    /// the ADRC's default bandwidth (`k_p = ω_c / b₀`) and an integral corner at ω_c/3
+    /// (`k_i = k_p ω_c / 3`), no derivative.
     pub fn resolved(&self, b0: f64) -> (f64, f64, f64) {
         let kp = self.kp.unwrap_or(DEFAULT_OMEGA_C / b0);
         let ki = self.ki.unwrap_or(kp * DEFAULT_OMEGA_C / 3.0);
@@ -144,8 +228,9 @@ impl PidGains {
     }
 }
 
-/// `POST /api/speed-tests` body (and `thrustlab speed-test`'s flags).
-#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+/// `POST /api/speed-tests` body (and `thrustlab speed-test`'s flags); every field may be
+/// left out.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SpeedTestRequest {
     /// `adrc` or `pid`.
@@ -157,22 +242,28 @@ pub struct SpeedTestRequest {
     /// The step; what it leaves out is the bench's default ([`crate::RigInfo::default_step`]).
     pub step: StepRequest,
     /// Loop rate, Hz (50..=1000; the rig's default when omitted).
+    #[schema(schema_with = schemas::rate_hz)]
     pub rate_hz: Option<f64>,
     /// Label for the run list.
+    #[schema(schema_with = crate::bounds::label_schema)]
     pub label: Option<String>,
 }
 
 /// The step as a request gives it: each field left out is the bench's.
-#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct StepRequest {
     /// Speed before the step, r/min.
+    #[schema(schema_with = schemas::from_rpm)]
     pub from_rpm: Option<f64>,
     /// Speed after the step, r/min.
+    #[schema(schema_with = schemas::to_rpm)]
     pub to_rpm: Option<f64>,
     /// Time after the step, s.
+    #[schema(schema_with = schemas::hold_s)]
     pub hold_s: Option<f64>,
     /// Time before the step (spin-up to `from_rpm`), s.
+    #[schema(schema_with = schemas::pre_s)]
     pub pre_s: Option<f64>,
 }
 
@@ -185,19 +276,6 @@ impl StepRequest {
             hold_s: Some(s.hold_s),
             pre_s: Some(s.pre_s),
         }
-    }
-}
-
-/// `x` in `lo..=hi` (or `(lo, hi]` when `open_low`), else an error naming `name`.
-fn bounded(name: &str, x: f64, lo: f64, hi: f64, open_low: bool, unit: &str) -> Result<(), String> {
-    let ok = x.is_finite() && x <= hi && if open_low { x > lo } else { x >= lo };
-    if ok {
-        Ok(())
-    } else {
-        let low = if open_low { "(" } else { "[" };
-        Err(format!(
-            "{name} must be in {low}{lo}, {hi}] {unit}, got {x}"
-        ))
     }
 }
 
@@ -214,51 +292,52 @@ impl SpeedTestRequest {
     }
 
     /// Checks the request against a bench whose speed tests may go to `max_rpm`; the error
-    /// names the field (`adrc.omega_o`, `step.to_rpm`…).
-    pub fn validate(&self, max_rpm: f64, default_step: &StepSpec) -> Result<(), String> {
+    /// names the field (`adrc.omega_o`, `step.to_rpm`…): outside its declared bounds, or
+    /// (422) beyond this bench or not fitting the rest.
+    pub fn validate(&self, max_rpm: f64, default_step: &StepSpec) -> Result<(), RequestError> {
+        use limits::*;
+        crate::bounds::check_label(self.label.as_deref())?;
         let a = &self.adrc;
         if a.order != 1 {
-            return Err(format!("adrc.order: only 1 is supported, got {}", a.order));
-        }
-        bounded("adrc.omega_o", a.omega_o, 0.0, 5000.0, true, "rad/s")?;
-        bounded("adrc.omega_c", a.omega_c, 0.0, 1000.0, true, "rad/s")?;
-        if let Some(b0) = a.b0 {
-            bounded("adrc.b0", b0, 0.0, 100_000.0, true, "(rad/s²)/V")?;
-        }
-        let p = &self.pid;
-        for (name, v, hi, unit) in [
-            ("pid.kp", p.kp, 10.0, "V/(rad/s)"),
-            ("pid.ki", p.ki, 1000.0, "V/rad"),
-            ("pid.kd", p.kd, 1.0, "V/(rad/s²)"),
-        ] {
-            if let Some(v) = v {
-                bounded(name, v, 0.0, hi, false, unit)?;
-            }
-        }
-        let s = self.step_or(default_step);
-        for (name, v) in [("step.from_rpm", s.from_rpm), ("step.to_rpm", s.to_rpm)] {
-            bounded(
-                name,
-                v,
-                0.0,
-                max_rpm.round(),
-                false,
-                "r/min (this bench's speed-test range)",
-            )?;
-        }
-        if s.from_rpm == s.to_rpm {
-            return Err("step.to_rpm must differ from step.from_rpm".into());
-        }
-        bounded("step.hold_s", s.hold_s, 0.0, MAX_DURATION_S, true, "s")?;
-        bounded("step.pre_s", s.pre_s, 0.0, MAX_DURATION_S, false, "s")?;
-        if s.duration_s() > MAX_DURATION_S {
-            return Err(format!(
-                "step.hold_s: step.pre_s + step.hold_s must be at most {MAX_DURATION_S} s, got {} s",
-                s.duration_s()
+            return Err(RequestError::bounds(
+                "adrc.order",
+                format!("adrc.order: only 1 is supported, got {}", a.order),
             ));
         }
-        if let Some(r) = self.rate_hz {
-            bounded("rate_hz", r, 50.0, 1000.0, false, "Hz")?;
+        OMEGA_O.check("adrc.omega_o", a.omega_o)?;
+        OMEGA_C.check("adrc.omega_c", a.omega_c)?;
+        B0.check_opt("adrc.b0", a.b0)?;
+        let p = &self.pid;
+        KP.check_opt("pid.kp", p.kp)?;
+        KI.check_opt("pid.ki", p.ki)?;
+        KD.check_opt("pid.kd", p.kd)?;
+        let r = &self.step;
+        SPEED.check_opt("step.from_rpm", r.from_rpm)?;
+        SPEED.check_opt("step.to_rpm", r.to_rpm)?;
+        HOLD.check_opt("step.hold_s", r.hold_s)?;
+        PRE.check_opt("step.pre_s", r.pre_s)?;
+        RATE.check_opt("rate_hz", self.rate_hz)?;
+        let s = self.step_or(default_step);
+        let bench = Bound::closed(0.0, max_rpm.round(), "r/min (this bench's speed-test range)");
+        for (name, v) in [("step.from_rpm", s.from_rpm), ("step.to_rpm", s.to_rpm)] {
+            bench
+                .check(name, v)
+                .map_err(|e| RequestError::combination(name, e.message))?;
+        }
+        if s.from_rpm == s.to_rpm {
+            return Err(RequestError::combination(
+                "step.to_rpm",
+                "step.to_rpm must differ from step.from_rpm",
+            ));
+        }
+        if s.duration_s() > MAX_DURATION_S {
+            return Err(RequestError::combination(
+                "step.hold_s",
+                format!(
+                    "step.hold_s: step.pre_s + step.hold_s must be at most {MAX_DURATION_S} s, got {} s",
+                    s.duration_s()
+                ),
+            ));
         }
         Ok(())
     }
@@ -304,7 +383,7 @@ impl SpeedTestRequest {
 }
 
 /// The gains a test ran with.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(tag = "controller", rename_all = "snake_case")]
 pub enum Gains {
     /// First-order linear ADRC.
@@ -331,7 +410,7 @@ pub enum Gains {
 
 /// A speed test's report: what `GET /api/speed-tests/{id}` returns as its `result` and
 /// `thrustlab speed-test --json` prints.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct SpeedTestReport {
     /// The run's id.
     pub run_id: String,
@@ -428,7 +507,11 @@ mod tests {
     #[test]
     fn requests_are_bounded_and_name_the_field() {
         let step = StepSpec::default_for(10_500.0);
-        let err = |r: SpeedTestRequest| r.validate(9450.0, &step).expect_err("refused");
+        let err = |r: SpeedTestRequest| {
+            r.validate(9450.0, &step)
+                .expect_err("refused")
+                .message
+        };
         assert!(SpeedTestRequest::default().validate(9450.0, &step).is_ok());
         let long = SpeedTestRequest {
             step: StepRequest {

@@ -10,6 +10,8 @@ use identify::params::ParamFile;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
+use crate::jobs::{JobKind, JobStatus};
+
 /// A storage failure, naming the path.
 #[derive(Debug, thiserror::Error)]
 pub enum StorageError {
@@ -34,22 +36,22 @@ pub enum StorageError {
     Params(#[from] identify::params::ParamsError),
 }
 
-/// The metadata of a stored run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The metadata of a stored run (the items of `GET /api/runs`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct RunMeta {
     /// Run id (the id of the job that made it).
     pub id: String,
-    /// `sweep`, `speed_test` or `simulation`.
-    pub kind: String,
+    /// What made it.
+    pub kind: JobKind,
     /// Creation time, RFC 3339 UTC.
     pub created: String,
     /// Human label.
     pub label: String,
-    /// Propeller, for sweeps.
+    /// Propeller, for sweeps and speed tests.
     pub prop: Option<String>,
     /// Final job status (`done`, `failed`, `cancelled`).
-    pub status: String,
-    /// Names of the downloadable files.
+    pub status: JobStatus,
+    /// Names of the downloadable files (`GET /api/runs/{id}/files/{name}`).
     pub files: Vec<String>,
 }
 
@@ -239,6 +241,22 @@ impl Storage {
         }
     }
 
+    /// Whether run `id` has a folder with a `run.json` (readable or not).
+    pub fn run_exists(&self, id: &str) -> bool {
+        self.run_dir(id).is_some_and(|d| d.join("run.json").exists())
+    }
+
+    /// Removes whatever run `id` has written (a deleted job's files), if anything.
+    pub fn remove_run_dir(&self, id: &str) -> Result<(), StorageError> {
+        let Some(dir) = self.run_dir(id) else {
+            return Ok(());
+        };
+        match std::fs::remove_dir_all(&dir) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(io(&dir)(e)),
+            _ => Ok(()),
+        }
+    }
+
     /// Deletes run `id` with everything in its folder (also the rig files of a sweep);
     /// false if there was none.
     pub fn delete_run(&self, id: &str) -> Result<bool, StorageError> {
@@ -383,11 +401,11 @@ mod tests {
         let s = Storage::open(dir.path()).expect("open");
         let meta = RunMeta {
             id: "r1".into(),
-            kind: "sweep".into(),
+            kind: crate::jobs::JobKind::Sweep,
             created: rfc3339_now(),
             label: "test".into(),
             prop: Some("15x8".into()),
-            status: "done".into(),
+            status: crate::jobs::JobStatus::Done,
             files: vec!["steps.csv".into()],
         };
         let result = serde_json::json!({"steps": []});

@@ -7,20 +7,41 @@
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use stand_driver::program::StepResult;
 use stand_driver::runfile::{Outcome, RunMeta};
+use stand_driver::sweep::plan::{MAX_PHASE_S, MAX_RAMP_S, MAX_STEPS, MIN_MEASURE_S, Shape};
 pub use stand_driver::sweep::SweepPlan;
+use utoipa::openapi::schema::{
+    AdditionalProperties, ArrayBuilder, ObjectBuilder, OneOfBuilder, SchemaType, Type,
+};
+use utoipa::openapi::{Object, RefOr, Schema};
+
+use crate::bounds::{self, Bound};
+use crate::error::RequestError;
+
+/// Longest propeller name, characters.
+pub const MAX_PROP_CHARS: usize = 40;
+
+fn prop_schema() -> Object {
+    bounds::string_schema(
+        1,
+        MAX_PROP_CHARS,
+        "Propeller mounted: on the virtual rig a preset (`15x8`, `21x10`, mounted for the sweep), on hardware its name; the rig's own when left out",
+    )
+}
 
 /// `POST /api/sweeps` body.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SweepRequest {
     /// Propeller mounted (`15x8`, `21x10`); the rig's own when omitted.
     #[serde(default)]
+    #[schema(schema_with = prop_schema)]
     pub prop: Option<String>,
-    /// The plan.
+    /// The plan (`{}` or left out: duty 0.1 → 0.9 in 9 steps).
     #[serde(default)]
     pub plan: RequestPlan,
     /// Label for the run list.
     #[serde(default)]
+    #[schema(schema_with = bounds::label_schema)]
     pub label: Option<String>,
     /// Duty steps without the bench's slew limit, so that the step responses identify the
     /// inertia J (each step then draws an inrush current, limited by the ESC). A plan's own
@@ -29,11 +50,208 @@ pub struct SweepRequest {
     pub unslewed: bool,
 }
 
+impl SweepRequest {
+    /// The bounds its schema declares (400, naming the field); what is left to refuse
+    /// ([`SweepPlan::validate`]) is a combination (422).
+    pub fn check_bounds(&self) -> Result<(), RequestError> {
+        bounds::check_label(self.label.as_deref())?;
+        if let Some(p) = &self.prop
+            && (p.is_empty() || p.chars().count() > MAX_PROP_CHARS)
+        {
+            return Err(RequestError::bounds(
+                "prop",
+                format!("prop: `{p}` is not a propeller name (1 to {MAX_PROP_CHARS} characters, e.g. 15x8)"),
+            ));
+        }
+        self.plan.check_bounds()
+    }
+}
+
 /// A [`SweepPlan`] as the API takes it: `kind` defaults to `steps`, and a `steps` plan's
 /// `from`, `to` and `count` default to those of [`SweepPlan::default`] (so `{}` is the
 /// default plan); a field the plan does not have is refused, naming it.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RequestPlan(pub SweepPlan);
+
+/// The bounds of a plan's fields (each alone; the unit's range of the commands and the
+/// total number of steps are checked by [`SweepPlan::validate`]).
+pub mod plan_bounds {
+    use super::*;
+
+    /// `settle_s`, s.
+    pub const SETTLE: Bound = Bound::closed(0.0, MAX_PHASE_S, "s");
+    /// `measure_s`, s.
+    pub const MEASURE: Bound = Bound::closed(MIN_MEASURE_S, MAX_PHASE_S, "s");
+    /// `cooldown_s`, s.
+    pub const COOLDOWN: Bound = Bound::closed(0.0, MAX_PHASE_S, "s");
+    /// A ramp's `duration_s`, s.
+    pub const DURATION: Bound = Bound::left_open(0.0, MAX_RAMP_S, "s");
+    /// A command (`from`, `to`, `values`): duty 0..1 or throttle 1000..2000 µs, per `unit`.
+    pub const COMMAND: Bound = Bound::closed(0.0, 2000.0, "(duty 0..1, or throttle_us 1000..2000)");
+    /// `slew_per_s`, plan unit per second.
+    pub const SLEW: Bound = Bound::left_open(0.0, f64::MAX, "per s");
+    /// `count`, `bins`, `repeats`, and the length of `values`.
+    pub const STEPS: Bound = Bound::count(1, MAX_STEPS as u32);
+}
+
+impl RequestPlan {
+    /// The bounds its schema declares, naming the field (`plan.count`).
+    pub fn check_bounds(&self) -> Result<(), RequestError> {
+        use plan_bounds::*;
+        let p = &self.0;
+        SETTLE.check("plan.settle_s", p.settle_s)?;
+        MEASURE.check("plan.measure_s", p.measure_s)?;
+        COOLDOWN.check("plan.cooldown_s", p.cooldown_s)?;
+        SLEW.check_opt("plan.slew_per_s", p.slew_per_s)?;
+        STEPS.check("plan.repeats", f64::from(p.repeats))?;
+        match &p.shape {
+            Shape::Steps { from, to, count } => {
+                COMMAND.check("plan.from", *from)?;
+                COMMAND.check("plan.to", *to)?;
+                STEPS.check("plan.count", *count as f64)?;
+            }
+            Shape::List { values } => {
+                STEPS.check("plan.values", values.len() as f64).map_err(|_| {
+                    RequestError::bounds(
+                        "plan.values",
+                        format!(
+                            "plan.values must hold 1 to {MAX_STEPS} commands, got {}",
+                            values.len()
+                        ),
+                    )
+                })?;
+                for (i, v) in values.iter().enumerate() {
+                    COMMAND.check(&format!("plan.values[{i}]"), *v)?;
+                }
+            }
+            Shape::Ramp {
+                from,
+                to,
+                duration_s,
+                bins,
+            } => {
+                COMMAND.check("plan.from", *from)?;
+                COMMAND.check("plan.to", *to)?;
+                DURATION.check("plan.duration_s", *duration_s)?;
+                STEPS.check("plan.bins", *bins as f64)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The schema of one plan kind: `kind` (required unless `kind_optional`), its own fields
+/// and the common ones, nothing else.
+fn plan_kind_schema(kind: &str, kind_optional: bool, own: Vec<(&str, Object, bool)>) -> Object {
+    use plan_bounds::*;
+    let kind_schema = ObjectBuilder::new()
+        .schema_type(SchemaType::new(Type::String))
+        .enum_values(Some([kind]))
+        .description(Some(if kind_optional {
+            "Plan kind (the default)"
+        } else {
+            "Plan kind"
+        }))
+        .build();
+    let unit = ObjectBuilder::new()
+        .schema_type(SchemaType::new(Type::String))
+        .enum_values(Some(["duty", "throttle_us"]))
+        .description(Some(
+            "What the commands mean: `duty` 0..1 (default) or `throttle_us` 1000..2000 µs",
+        ))
+        .build();
+    let boolean = |d: &str| {
+        ObjectBuilder::new()
+            .schema_type(SchemaType::new(Type::Boolean))
+            .description(Some(d))
+            .build()
+    };
+    let mut b = ObjectBuilder::new()
+        .schema_type(SchemaType::new(Type::Object))
+        .title(Some(kind))
+        .additional_properties(Some(AdditionalProperties::<Schema>::FreeForm(false)))
+        .property("kind", kind_schema);
+    if !kind_optional {
+        b = b.required("kind");
+    }
+    for (name, schema, required) in own {
+        b = b.property(name, schema);
+        if required {
+            b = b.required(name);
+        }
+    }
+    b.property("unit", unit)
+        .property("settle_s", SETTLE.schema("Settling time at each step before measuring, s (1.5)"))
+        .property("measure_s", MEASURE.schema("Measurement window per step, s (1.0)"))
+        .property("cooldown_s", COOLDOWN.schema("Time at zero after each step, s (0)"))
+        .property(
+            "slew_per_s",
+            SLEW.schema("Largest command change per second, plan unit per s (the bench's 0.5 duty/s when left out)"),
+        )
+        .property("up_down", boolean("Back down the same steps after the top (false)"))
+        .property("repeats", STEPS.schema("Passes (1); count × passes × repeats at most 200"))
+        .build()
+}
+
+impl utoipa::PartialSchema for RequestPlan {
+    fn schema() -> RefOr<Schema> {
+        use plan_bounds::*;
+        let command = |d: &str| COMMAND.schema(d);
+        let steps = plan_kind_schema(
+            "steps",
+            true,
+            vec![
+                ("from", command("First command (0.1)"), false),
+                ("to", command("Last command (0.9)"), false),
+                ("count", STEPS.schema("Number of steps (9)"), false),
+            ],
+        );
+        let values = ArrayBuilder::new()
+            .items(command("A command"))
+            .min_items(Some(1))
+            .max_items(Some(MAX_STEPS))
+            .description(Some("The commands, in order"))
+            .build();
+        let list = plan_kind_schema(
+            "list",
+            false,
+            vec![("values", Object::default(), true)],
+        );
+        // The list's `values` is an array: put it in place of the placeholder.
+        let list = {
+            let mut o = list;
+            o.properties
+                .insert("values".into(), RefOr::T(Schema::Array(values)));
+            o
+        };
+        let ramp = plan_kind_schema(
+            "ramp",
+            false,
+            vec![
+                ("from", command("Start command"), true),
+                ("to", command("End command"), true),
+                ("duration_s", DURATION.schema("Ramp duration, s"), true),
+                ("bins", STEPS.schema("Summary windows (20)"), false),
+            ],
+        );
+        RefOr::T(Schema::OneOf(
+            OneOfBuilder::new()
+                .item(bounds::inline(steps))
+                .item(bounds::inline(list))
+                .item(bounds::inline(ramp))
+                .description(Some(
+                    "A sweep plan: `steps` (the default kind, evenly spaced `from..=to`), `list` (explicit `values`) or `ramp` (`from → to` over `duration_s`). The commands' range is the unit's (422 outside it).",
+                ))
+                .build(),
+        ))
+    }
+}
+
+impl utoipa::ToSchema for RequestPlan {
+    fn name() -> std::borrow::Cow<'static, str> {
+        "SweepRequestPlan".into()
+    }
+}
 
 impl<'de> Deserialize<'de> for RequestPlan {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
@@ -102,7 +320,7 @@ impl Serialize for RequestPlan {
 }
 
 /// A sweep's report: the `result` of `GET /api/sweeps/{id}`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct SweepReport {
     /// The run's id.
     pub run_id: String,
@@ -173,11 +391,11 @@ pub fn interrupted_run(
     };
     let run = crate::storage::RunMeta {
         id: id.to_owned(),
-        kind: "sweep".into(),
+        kind: crate::jobs::JobKind::Sweep,
         created,
         label: format!("{prop} sweep, {} steps (interrupted)", report.steps.len()),
         prop: Some(prop),
-        status: "failed".into(),
+        status: crate::jobs::JobStatus::Failed,
         files,
     };
     let csv = stand_driver::program::sweep::steps_csv(&report.steps);

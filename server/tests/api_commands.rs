@@ -17,8 +17,9 @@ use thrustlab::security::SecurityConfig;
 #[tokio::test]
 async fn manual_duty_to_40_percent_on_the_21x10_arrives_without_a_cutoff() {
     let dir = tempfile::tempdir().unwrap();
-    let st =
-        AppState::with_virtual_rig("21x10", dir.path(), SecurityConfig::loopback(8080)).unwrap();
+    let st = admit(
+        AppState::with_virtual_rig("21x10", dir.path(), SecurityConfig::loopback(8080)).unwrap(),
+    );
     let app = armed_app(&st).await;
     let (s, v) = set_duty(&app, ALICE, 0.4).await;
     assert_eq!(s, StatusCode::OK, "{v}");

@@ -263,11 +263,11 @@ fn store_sweep(st: &thrustlab::AppState, id: &str, prop: &str, c_th: f64) {
         .collect();
     let meta = thrustlab::storage::RunMeta {
         id: id.into(),
-        kind: "sweep".into(),
+        kind: thrustlab::jobs::JobKind::Sweep,
         created: "2026-12-14T00:00:00Z".into(),
         label: format!("{prop} sweep"),
         prop: Some(prop.into()),
-        status: "done".into(),
+        status: thrustlab::jobs::JobStatus::Done,
         files: vec![],
     };
     st.storage

@@ -226,11 +226,11 @@ async fn run_file_names_cannot_leave_the_run_folder() {
     files.extend(evil.iter().map(|s| (*s).to_owned()));
     let meta = thrustlab::storage::RunMeta {
         id: "r1".into(),
-        kind: "sweep".into(),
+        kind: thrustlab::jobs::JobKind::Sweep,
         created: thrustlab::storage::rfc3339_now(),
         label: "test".into(),
         prop: Some("15x8".into()),
-        status: "done".into(),
+        status: thrustlab::jobs::JobStatus::Done,
         files,
     };
     st.storage

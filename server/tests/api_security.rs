@@ -25,7 +25,7 @@ async fn a_token_is_required_on_every_request_when_set() {
         bind: "0.0.0.0:8080".parse().unwrap(),
         token: Some("s3cret-token".into()),
     };
-    let app = thrustlab::app(AppState::with_virtual_rig("15x8", dir.path(), sec).unwrap());
+    let app = thrustlab::app(admit(AppState::with_virtual_rig("15x8", dir.path(), sec).unwrap()));
     for uri in ["/api/health", "/api/rig", "/", "/api/stream"] {
         let (s, v) = send(&app, with_headers("GET", uri, &[])).await;
         assert_eq!(s, StatusCode::UNAUTHORIZED, "{uri}");

@@ -420,6 +420,7 @@ async fn a_cli_sweep_and_a_browser_sweep_of_one_plan_write_the_same_files() {
         thrustlab::security::SecurityConfig::loopback(8080),
     )
     .expect("server state");
+    st.sessions.admit("browser-session-1");
     let rig = st.rig.clone();
     while !rig.status().link_ok || rig.status().sample.thrust_n.is_none() {
         tokio::time::sleep(Duration::from_millis(10)).await;

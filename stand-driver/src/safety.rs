@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 use crate::command::{Duty, SlewLimit};
 
 /// The limits a sweep or a live session runs under. All SI (°C for temperature).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Limits {
     /// Largest battery (input) current, A (absolute value). The motor-side current is
     /// limited by the ESC itself, which reports a fault when it is exceeded.
@@ -140,7 +140,7 @@ impl Limits {
 }
 
 /// Why the motor was cut.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum CutoffReason {
     /// Current above [`Limits::max_current_a`].
@@ -246,6 +246,47 @@ pub struct Cutoff {
     pub limit: f64,
     /// Time of the trip, s, on the caller's clock.
     pub at_s: f64,
+}
+
+/// The JSON of a [`Cutoff`] as [`Cutoff`]'s `Serialize` writes it: its schema in API
+/// descriptions.
+#[derive(utoipa::ToSchema)]
+#[schema(as = Cutoff)]
+#[allow(dead_code)]
+struct CutoffJson {
+    /// What tripped.
+    reason: CutoffReason,
+    /// The value that crossed the limit, in `unit`.
+    value: f64,
+    /// The limit it crossed, in `unit`.
+    limit: f64,
+    /// The unit of `value` and `limit` (empty for a count or a code).
+    unit: String,
+    /// Time of the trip, s, on the rig runtime's clock.
+    at_s: f64,
+    /// It in words, with the units and the limit.
+    message: String,
+}
+
+impl utoipa::PartialSchema for Cutoff {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        <CutoffJson as utoipa::PartialSchema>::schema()
+    }
+}
+
+impl utoipa::ToSchema for Cutoff {
+    fn name() -> std::borrow::Cow<'static, str> {
+        <CutoffJson as utoipa::ToSchema>::name()
+    }
+
+    fn schemas(
+        schemas: &mut Vec<(
+            String,
+            utoipa::openapi::RefOr<utoipa::openapi::schema::Schema>,
+        )>,
+    ) {
+        <CutoffJson as utoipa::ToSchema>::schemas(schemas);
+    }
 }
 
 impl Serialize for Cutoff {

@@ -19,11 +19,11 @@ async fn the_runs_page_links_a_sweeps_rig_files() -> anyhow::Result<()> {
     ];
     let meta = thrustlab::storage::RunMeta {
         id: "sweep-1".into(),
-        kind: "sweep".into(),
+        kind: thrustlab::jobs::JobKind::Sweep,
         created: thrustlab::storage::rfc3339_now(),
         label: "15x8 sweep, 0 steps".into(),
         prop: Some("15x8".into()),
-        status: "done".into(),
+        status: thrustlab::jobs::JobStatus::Done,
         files: files.iter().map(|f| (*f).to_owned()).collect(),
     };
     storage.save_run(

@@ -22,7 +22,7 @@ use crate::units::{per_rad_s2_to_per_rpm2, rad_s_to_rpm};
 pub const ALPHA: f64 = 0.05;
 
 /// Wald–Wolfowitz runs test on residual signs.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct RunsTest {
     /// Positive residuals.
     pub positive: usize,
@@ -97,7 +97,7 @@ fn runs_pmf(n1: usize, n2: usize, r: usize) -> f64 {
 }
 
 /// Breusch–Pagan (Koenker) test for variance changing with the regressor.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Heteroscedasticity {
     /// `n R²` of the auxiliary regression of e² on (1, ω²).
     pub lm_statistic: f64,
@@ -135,7 +135,7 @@ pub fn breusch_pagan(regressor: &[f64], residuals: &[f64]) -> Option<Heterosceda
 }
 
 /// The quadratic model against `y = a ω² + b ω³`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct ModelComparison {
     /// Description of the alternative.
     pub model: String,
@@ -206,7 +206,7 @@ pub fn compare_cubic(fit: &OriginFit) -> Option<ModelComparison> {
 }
 
 /// All diagnostics of one fit, with a verdict in plain words.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Diagnostics {
     /// Runs test (absent when all residuals share a sign).
     pub runs_test: Option<RunsTest>,

@@ -55,15 +55,17 @@ pub enum FitError {
 
 /// A parameter estimate with its standard error and 95 % confidence interval (Student t
 /// with the fit's residual degrees of freedom).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Estimate {
     /// Best estimate.
     pub value: f64,
     /// Standard error (NaN when unknown; JSON `null`).
     #[serde(with = "finite_or_null")]
+    #[schema(value_type = Option<f64>)]
     pub std_err: f64,
     /// 95 % confidence interval `[lo, hi]` (infinite or NaN ends are JSON `null`).
     #[serde(with = "finite_or_null_pair")]
+    #[schema(value_type = Vec<Option<f64>>, min_items = 2, max_items = 2)]
     pub ci95: [f64; 2],
 }
 

@@ -32,10 +32,13 @@ use crate::units::{ke_to_kv, rpm_to_rad_s};
 pub const SAMPLES_PER_TAU_E: f64 = 5.0;
 
 /// A parameter the data cannot determine, and why.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct NotIdentifiable {
     /// Parameter name (`r_a`, `i_0`, `l_a`, …).
     pub parameter: String,
+    /// Its symbol as the paper writes it (`R_a`, `I₀`, `L_a`; see [`symbol`]).
+    #[serde(default)]
+    pub symbol: String,
     /// Why, in plain words, with what would make it identifiable.
     pub reason: String,
 }
@@ -162,6 +165,7 @@ pub fn symbol(name: &str) -> &str {
 fn refuse(parameter: &str, reason: &str) -> NotIdentifiable {
     NotIdentifiable {
         parameter: parameter.to_owned(),
+        symbol: symbol(parameter).to_owned(),
         reason: reason.to_owned(),
     }
 }

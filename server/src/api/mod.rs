@@ -1,6 +1,10 @@
-//! The HTTP API (`/api/...`), the pages and the static assets, as one axum router.
+//! The HTTP API (`/api/...`), the pages and the static assets, as one axum router. Every
+//! API route is registered with its `#[utoipa::path]` description, so `/api/openapi.json`
+//! is generated from the same handlers and types that serve the requests
+//! ([`crate::openapi`]).
 
 pub mod identify;
+pub mod jobs;
 pub mod pages;
 pub mod rig;
 pub mod rig_jobs;
@@ -9,60 +13,63 @@ pub mod simulations;
 pub mod stream;
 
 use axum::Router;
-use axum::extract::DefaultBodyLimit;
-use axum::http::StatusCode;
-use axum::routing::{get, post};
-use serde_json::{Value, json};
+use axum::extract::{DefaultBodyLimit, State};
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use serde::{Deserialize, Serialize};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 use crate::AppState;
 use crate::error::{ApiError, ApiJson};
 
+/// The API's routes (relative to `/api`), each with its description.
+pub fn api_routes() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(health))
+        .routes(routes!(rig::status))
+        .routes(routes!(rig::arm))
+        .routes(routes!(rig::disarm))
+        .routes(routes!(rig::estop))
+        .routes(routes!(rig::tare))
+        .routes(routes!(rig::clear))
+        .routes(routes!(rig::duty))
+        .routes(routes!(rig::mount))
+        .routes(routes!(rig::heartbeat))
+        .routes(routes!(jobs::active))
+        .routes(routes!(rig_jobs::create_sweep))
+        .routes(routes!(rig_jobs::get_sweep, rig_jobs::delete_sweep))
+        .routes(routes!(rig_jobs::cancel_sweep))
+        .routes(routes!(rig_jobs::create_speed_test))
+        .routes(routes!(rig_jobs::speed_test_defaults))
+        .routes(routes!(rig_jobs::get_speed_test, rig_jobs::delete_speed_test))
+        .routes(routes!(rig_jobs::cancel_speed_test))
+        .routes(routes!(simulations::create))
+        .routes(routes!(simulations::get, simulations::delete))
+        .routes(routes!(simulations::cancel))
+        .routes(routes!(runs::list))
+        .routes(routes!(runs::get, runs::delete))
+        .routes(routes!(runs::report))
+        .routes(routes!(identify::identify))
+        .routes(routes!(identify::latest))
+        .routes(routes!(identify::params))
+        // Described by hand in `crate::openapi` (a wildcard, a stream, the document).
+        .route("/runs/{id}/files/{*name}", get(runs::file))
+        .route("/stream", get(stream::stream))
+        .route("/openapi.json", get(openapi_json))
+}
+
 /// The router of the whole server.
 pub fn app(state: AppState) -> Router {
-    let api = Router::new()
-        .route("/health", get(health))
-        .route("/openapi.json", get(openapi))
-        .route("/rig", get(rig::status))
-        .route("/rig/arm", post(rig::arm))
-        .route("/rig/disarm", post(rig::disarm))
-        .route("/rig/estop", post(rig::estop))
-        .route("/rig/tare", post(rig::tare))
-        .route("/rig/clear", post(rig::clear))
-        .route("/rig/duty", post(rig::duty))
-        .route("/rig/mount", post(rig::mount))
-        .route("/rig/heartbeat", post(rig::heartbeat))
-        .route("/stream", get(stream::stream))
-        .route("/jobs", get(rig_jobs::active))
-        .route("/sweeps", post(rig_jobs::create_sweep))
-        .route(
-            "/sweeps/{id}",
-            get(rig_jobs::get_sweep).delete(rig_jobs::cancel_sweep),
-        )
-        .route("/speed-tests", post(rig_jobs::create_speed_test))
-        .route("/speed-tests/defaults", get(rig_jobs::speed_test_defaults))
-        .route(
-            "/speed-tests/{id}",
-            get(rig_jobs::get_speed_test).delete(rig_jobs::cancel_speed_test),
-        )
-        .route("/simulations", post(simulations::create))
-        .route(
-            "/simulations/{id}",
-            get(simulations::get).delete(simulations::cancel),
-        )
-        .route("/runs", get(runs::list))
-        .route("/runs/{id}", get(runs::get).delete(runs::delete))
-        // `{*name}`: the rig files of a sweep are in a folder (`rig/raw.csv`).
-        .route("/runs/{id}/files/{*name}", get(runs::file))
-        .route("/runs/{id}/report", get(runs::report))
-        .route("/identify", post(identify::identify))
-        .route("/params/latest", get(identify::latest))
-        .route("/params/{id}", get(identify::params))
-        .fallback(api_not_found);
+    let (api, _) = api_routes().split_for_parts();
+    let api = api.fallback(api_not_found);
     Router::new()
         .route("/", get(pages::index))
         .route("/{page}", get(pages::page))
         .route("/static/{*path}", get(pages::asset))
         .nest("/api", api)
+        .layer(axum::middleware::map_response(json_method_not_allowed))
         .layer(DefaultBodyLimit::max(crate::BODY_LIMIT_BYTES))
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),
@@ -75,14 +82,58 @@ async fn api_not_found(uri: axum::http::Uri) -> ApiError {
     ApiError::new(
         StatusCode::NOT_FOUND,
         "not_found",
-        format!("no API endpoint {}", uri.path()),
+        format!("no API endpoint {} (see /api/openapi.json)", uri.path()),
     )
 }
 
-async fn health(state: axum::extract::State<AppState>) -> ApiJson<Value> {
-    ApiJson(json!({"status": "ok", "version": state.version, "rig": state.info().label}))
+/// axum answers a known path with an unknown method with an empty 405: give it the error
+/// body, keeping its `Allow` header.
+async fn json_method_not_allowed(resp: Response) -> Response {
+    if resp.status() != StatusCode::METHOD_NOT_ALLOWED
+        || resp.headers().contains_key(header::CONTENT_TYPE)
+    {
+        return resp;
+    }
+    let allow = resp
+        .headers()
+        .get(header::ALLOW)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_owned();
+    let mut out = ApiError::new(
+        StatusCode::METHOD_NOT_ALLOWED,
+        "method_not_allowed",
+        format!("this path takes {allow}"),
+    )
+    .into_response();
+    if let Some(v) = resp.headers().get(header::ALLOW) {
+        out.headers_mut().insert(header::ALLOW, v.clone());
+    }
+    out
 }
 
-async fn openapi() -> ApiJson<Value> {
+/// `GET /api/health`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct Health {
+    /// Always `ok`.
+    pub status: String,
+    /// Server version.
+    pub version: String,
+    /// The rig's label (`virtual` or its addresses).
+    pub rig: String,
+}
+
+/// Liveness, version and rig.
+#[utoipa::path(get, path = "/health", tag = "server",
+    responses((status = 200, description = "The server runs", body = Health)))]
+pub async fn health(State(state): State<AppState>) -> ApiJson<Health> {
+    ApiJson(Health {
+        status: "ok".into(),
+        version: state.version.to_owned(),
+        rig: state.info().label.clone(),
+    })
+}
+
+async fn openapi_json() -> impl IntoResponse {
     ApiJson(crate::openapi::document())
 }

@@ -5,28 +5,30 @@
 
 use axum::Extension;
 use axum::extract::{Path, State};
-use axum::http::StatusCode;
-use axum::response::IntoResponse;
-use serde_json::{Value, json};
+use axum::http::{HeaderName, StatusCode};
+use serde::Serialize;
 use stand_driver::program::{
-    SpeedTestProgram, SpeedTestResult, SweepProgram, SweepRecord, SweepUpdate,
+    SpeedTestProgram, SpeedTestResult, StepSpec, SweepProgram, SweepRecord, SweepUpdate,
 };
 use stand_driver::runfile::Outcome;
 use stand_driver::runtime::Refusal;
 
 use crate::AppState;
+use crate::api::jobs::{self, JobPath};
 use crate::api::rig::refusal;
-use crate::error::{ApiError, ApiJson};
-use crate::jobs::{JobCtl, JobKind, JobStatus};
+use crate::error::{ApiError, ApiJson, ErrorBody};
+use crate::jobs::{
+    CancelResponse, Deleted, Job, JobAccepted, JobCtl, JobKind, JobResult, JobStatus,
+};
 use crate::security::Session;
-use crate::speed_test::{DefaultB0, SpeedTestReport, SpeedTestRequest, default_b0};
+use crate::speed_test::{
+    B0Source, DefaultB0, Gains, SpeedTestReport, SpeedTestRequest, default_b0,
+};
 use crate::storage::{RunMeta, rfc3339_now};
 use crate::sweep::{RIG_FILES, SweepReport, SweepRequest};
 
-/// `GET /api/jobs`: the jobs of this process that have not ended.
-pub async fn active(State(state): State<AppState>) -> ApiJson<Value> {
-    ApiJson(json!(state.jobs.active()))
-}
+/// A 202 answer with its `Location`.
+type Accepted = (StatusCode, [(HeaderName, String); 1], ApiJson<JobAccepted>);
 
 /// Checks that `session` may start a rig job now.
 fn may_start(state: &AppState, session: &str) -> Result<(), ApiError> {
@@ -52,13 +54,6 @@ pub fn end_status(outcome: &Outcome) -> (JobStatus, String) {
         _ => JobStatus::Failed,
     };
     (status, outcome.describe())
-}
-
-fn accepted(ctl: &JobCtl) -> (StatusCode, ApiJson<Value>) {
-    (
-        StatusCode::ACCEPTED,
-        ApiJson(json!({"id": ctl.id(), "status": "queued"})),
-    )
 }
 
 /// Waits for the rig queue, then starts the program. Returns false (job ended) if cancelled
@@ -88,47 +83,34 @@ async fn start_on_rig(
     true
 }
 
-fn persist(
-    state: &AppState,
-    ctl: &JobCtl,
-    meta: RunMeta,
-    result: Value,
-    files: Vec<(String, Vec<u8>)>,
-    status: JobStatus,
-    message: &str,
-) {
-    match state.storage.save_run(&meta, &result, &files) {
-        Ok(()) => ctl.finish(status, message, Some(result)),
-        Err(e) => ctl.finish(
-            JobStatus::Failed,
-            &format!("{message}; but storing the run failed: {e}"),
-            Some(result),
-        ),
-    }
-}
-
-/// `POST /api/sweeps`.
+/// Starts a sweep on the rig (armed by the caller, who keeps control while it runs). The
+/// motor goes through the plan's steps at the bench's slew limit and back to zero; the run
+/// files are written as it goes.
+#[utoipa::path(post, path = "/sweeps", tag = "sweeps",
+    request_body(content = SweepRequest, description = "All fields optional: `{}` sweeps duty 0.1 → 0.9 in 9 steps on the mounted propeller."),
+    responses(
+        (status = 202, description = "Queued", body = JobAccepted,
+            headers(("location" = String, description = "The job's URL"))),
+        (status = 400, description = "The body does not match the schema (the field is named)", body = ErrorBody),
+        (status = 409, description = "The rig refuses: not armed (`not_armed`), another session controls it (`rig_busy`), a cutoff is latched (`cutoff_latched`), a job or the motor runs during a mount", body = ErrorBody),
+        (status = 422, description = "Valid values that do not fit: commands outside the unit's range, more than 200 steps in all, a propeller the virtual rig does not have", body = ErrorBody),
+        (status = 429, description = "Too many jobs queued or running; retry after `retry_after_s`", body = ErrorBody),
+        (status = 503, description = "The link to the stand is down", body = ErrorBody),
+    ))]
 pub async fn create_sweep(
     State(state): State<AppState>,
     Extension(s): Extension<Session>,
     ApiJson(req): ApiJson<SweepRequest>,
-) -> Result<impl IntoResponse, ApiError> {
+) -> Result<Accepted, ApiError> {
+    req.check_bounds()?;
     req.plan
         .0
         .validate()
-        .map_err(|e| ApiError::bad_field(e.field(), e.to_string()))?;
+        .map_err(|e| ApiError::unprocessable(e.field(), e.to_string()))?;
     let prop = req
         .prop
         .clone()
         .unwrap_or_else(|| state.info().prop.clone());
-    if !identify::propeller::Propeller::PRESET_NAMES.contains(&prop.as_str())
-        && (prop.is_empty() || prop.len() > 40)
-    {
-        return Err(ApiError::bad_field(
-            Some("prop".into()),
-            format!("prop: `{prop}` is not a propeller name (e.g. 15x8)"),
-        ));
-    }
     if state.info().is_virtual {
         // The virtual rig mounts the preset asked for (refused while a job runs).
         state
@@ -137,8 +119,8 @@ pub async fn create_sweep(
             .map_err(super::rig::mount_error)?;
     }
     may_start(&state, &s.0)?;
-    let ctl = state.jobs.create(JobKind::Sweep);
-    let resp = accepted(&ctl);
+    let ctl = jobs::create(&state, JobKind::Sweep, &s.0)?;
+    let resp = jobs::accepted(&ctl, JobKind::Sweep);
     let st = state.clone();
     tokio::spawn(async move {
         let _turn = st.rig_queue.clone().lock_owned().await;
@@ -217,25 +199,23 @@ pub async fn create_sweep(
         };
         let meta = RunMeta {
             id: ctl.id().to_owned(),
-            kind: "sweep".into(),
+            kind: JobKind::Sweep,
             created: rfc3339_now(),
             label: req
                 .label
                 .clone()
                 .unwrap_or_else(|| format!("{prop} sweep, {} steps", report.steps.len())),
             prop: Some(prop),
-            status: status.as_str().into(),
+            status,
             files,
         };
         let csv = stand_driver::program::sweep::steps_csv(&report.steps);
-        let result = serde_json::to_value(&report).unwrap_or(Value::Null);
-        persist(
+        jobs::persist(
             &st,
             &ctl,
             meta,
-            result,
+            JobResult::Sweep(report),
             vec![("steps.csv".to_owned(), csv)],
-            status,
             &message,
         );
     });
@@ -309,77 +289,78 @@ fn rig_run_meta(
     })
 }
 
-/// A job's JSON from memory, else from storage (jobs of an earlier process).
-pub(crate) fn job_json(state: &AppState, id: &str, kind: JobKind) -> Result<Value, ApiError> {
-    if let Some(v) = state.jobs.get(id)
-        && v.event.kind == kind
-    {
-        return Ok(json!({"id": id, "kind": kind, "status": v.event.status,
-            "progress": v.event.progress, "message": v.event.message, "result": v.result}));
-    }
-    match state.storage.load_run(id) {
-        Ok(Some((meta, result))) if meta.kind == kind.as_str() => Ok(json!({"id": id,
-            "kind": kind, "status": meta.status, "progress": 1.0, "message": meta.label,
-            "result": result})),
-        Ok(_) => Err(ApiError::not_found(format!(
-            "no {} with id `{id}`",
-            kind.as_str()
-        ))),
-        Err(e) => Err(ApiError::internal(e.to_string())),
-    }
-}
-
-async fn cancel(state: &AppState, id: &str, kind: JobKind) -> Result<ApiJson<Value>, ApiError> {
-    match state.jobs.get(id) {
-        Some(v) if v.event.kind == kind => {
-            state.jobs.request_cancel(id);
-            state.rig.cancel(id, "cancelled by the operator").await;
-            Ok(ApiJson(
-                json!({"id": id, "cancelled": !v.event.status.is_final()}),
-            ))
-        }
-        _ => Err(ApiError::not_found(format!(
-            "no running {} with id `{id}`",
-            kind.as_str()
-        ))),
-    }
-}
-
-/// `GET /api/sweeps/{id}`.
+/// A sweep: its state, and its report (the measured steps so far once it has ended).
+#[utoipa::path(get, path = "/sweeps/{id}", tag = "sweeps", params(JobPath),
+    responses(
+        (status = 200, description = "The job", body = Job<SweepReport>),
+        (status = 404, description = "No such sweep", body = ErrorBody),
+        (status = 500, description = "Its stored run is unreadable (`run_unreadable`)", body = ErrorBody),
+    ))]
 pub async fn get_sweep(
     State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<ApiJson<Value>, ApiError> {
-    job_json(&state, &id, JobKind::Sweep).map(ApiJson)
+    Path(JobPath { id }): Path<JobPath>,
+) -> Result<ApiJson<Job<SweepReport>>, ApiError> {
+    jobs::job::<SweepReport>(&state, &id).map(ApiJson)
 }
 
-/// `DELETE /api/sweeps/{id}`: cancels (the motor goes to zero).
+/// Cancels a sweep: the motor goes to zero; the steps measured so far are stored.
+#[utoipa::path(post, path = "/sweeps/{id}/cancel", tag = "sweeps", params(JobPath),
+    responses(
+        (status = 200, description = "Cancelled, or had already ended", body = CancelResponse),
+        (status = 404, description = "No such sweep", body = ErrorBody),
+        (status = 500, description = "Its stored run is unreadable (`run_unreadable`)", body = ErrorBody),
+    ))]
 pub async fn cancel_sweep(
     State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<ApiJson<Value>, ApiError> {
-    cancel(&state, &id, JobKind::Sweep).await
+    Path(JobPath { id }): Path<JobPath>,
+) -> Result<ApiJson<CancelResponse>, ApiError> {
+    jobs::cancel(&state, &id, JobKind::Sweep).await.map(ApiJson)
 }
 
-/// `POST /api/speed-tests`.
+/// Deletes a sweep: cancelled if live (the motor to zero), its run and files removed.
+#[utoipa::path(delete, path = "/sweeps/{id}", tag = "sweeps", params(JobPath),
+    responses(
+        (status = 200, description = "Deleted", body = Deleted),
+        (status = 404, description = "No such sweep", body = ErrorBody),
+        (status = 500, description = "The run could not be removed", body = ErrorBody),
+    ))]
+pub async fn delete_sweep(
+    State(state): State<AppState>,
+    Path(JobPath { id }): Path<JobPath>,
+) -> Result<ApiJson<Deleted>, ApiError> {
+    jobs::delete(&state, &id, JobKind::Sweep).await.map(ApiJson)
+}
+
+/// Starts a closed-loop speed step on the rig (armed by the caller): ADRC or PID holds
+/// `from_rpm`, then steps to `to_rpm`; the series and the step metrics are stored.
+#[utoipa::path(post, path = "/speed-tests", tag = "speed tests",
+    request_body(content = SpeedTestRequest, description = "All fields optional: `{}` is the bench's default ADRC step (GET /api/speed-tests/defaults)."),
+    responses(
+        (status = 202, description = "Queued", body = JobAccepted,
+            headers(("location" = String, description = "The job's URL"))),
+        (status = 400, description = "The body does not match the schema: a gain or a time outside its bounds (the field is named)", body = ErrorBody),
+        (status = 409, description = "The rig refuses: not armed, another session controls it, a cutoff is latched", body = ErrorBody),
+        (status = 422, description = "Valid values that do not fit: a speed beyond this bench's range, from_rpm = to_rpm, pre_s + hold_s over 30 s, a controller that cannot be built", body = ErrorBody),
+        (status = 429, description = "Too many jobs queued or running; retry after `retry_after_s`", body = ErrorBody),
+        (status = 503, description = "The link to the stand is down", body = ErrorBody),
+    ))]
 pub async fn create_speed_test(
     State(state): State<AppState>,
     Extension(s): Extension<Session>,
     ApiJson(req): ApiJson<SpeedTestRequest>,
-) -> Result<impl IntoResponse, ApiError> {
+) -> Result<Accepted, ApiError> {
     let info = state.info();
     let default_step = info.default_step();
-    req.validate(info.max_rpm(), &default_step)
-        .map_err(ApiError::bad_request)?;
+    req.validate(info.max_rpm(), &default_step)?;
     may_start(&state, &s.0)?;
     let rate = req.rate_hz.unwrap_or(info.loop_rate_hz);
     let b0 = speed_test_b0(&state);
     let controller = req
         .controller(rate, b0.b0, info.supply_v)
-        .map_err(ApiError::bad_request)?;
+        .map_err(|e| ApiError::unprocessable(None, e))?;
     let step = req.step_or(&default_step);
-    let ctl = state.jobs.create(JobKind::SpeedTest);
-    let resp = accepted(&ctl);
+    let ctl = jobs::create(&state, JobKind::SpeedTest, &s.0)?;
+    let resp = jobs::accepted(&ctl, JobKind::SpeedTest);
     let st = state.clone();
     tokio::spawn(async move {
         let _turn = st.rig_queue.clone().lock_owned().await;
@@ -405,7 +386,7 @@ pub async fn create_speed_test(
         let report = SpeedTestReport::new(ctl.id(), &req, result, &b0);
         let meta = RunMeta {
             id: ctl.id().to_owned(),
-            kind: "speed_test".into(),
+            kind: JobKind::SpeedTest,
             created: rfc3339_now(),
             label: req.label.clone().unwrap_or_else(|| {
                 format!(
@@ -414,15 +395,14 @@ pub async fn create_speed_test(
                 )
             }),
             prop: Some(info.prop.clone()),
-            status: status.as_str().into(),
+            status,
             files: vec!["series.csv".into(), "run.json".into()],
         };
         let files = vec![(
             "series.csv".to_owned(),
             stand_driver::program::speed_test::record_csv(&rec),
         )];
-        let result = serde_json::to_value(&report).unwrap_or(Value::Null);
-        persist(&st, &ctl, meta, result, files, status, &message);
+        jobs::persist(&st, &ctl, meta, JobResult::SpeedTest(report), files, &message);
     });
     Ok(resp)
 }
@@ -434,34 +414,100 @@ fn speed_test_b0(state: &AppState) -> DefaultB0 {
     default_b0(state.current_params().as_ref(), &info.prop, info.b0())
 }
 
-/// `GET /api/speed-tests/defaults`: what a speed test uses for what the request leaves out.
-pub async fn speed_test_defaults(State(state): State<AppState>) -> ApiJson<Value> {
+/// What a speed test uses for what its request leaves out, on the mounted bench.
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+pub struct SpeedTestDefaults {
+    /// Default ADRC input gain b₀, (rad/s²)/V.
+    pub b0: f64,
+    /// Where it comes from.
+    pub b0_source: B0Source,
+    /// The parameter file it comes from, when identified.
+    pub b0_params_id: Option<String>,
+    /// Why the identified parameters are not used, when they are not.
+    pub b0_note: Option<String>,
+    /// Default loop rate, Hz.
+    pub rate_hz: f64,
+    /// Nominal supply voltage, V (the loop's output limit).
+    pub supply_v: f64,
+    /// Highest speed a step may ask for, r/min (90 % of the speed limit).
+    pub max_rpm: f64,
+    /// The default step.
+    pub step: StepSpec,
+    /// The ADRC gains of an empty request.
+    pub adrc: Gains,
+    /// The PID gains of an empty request with `controller: pid`.
+    pub pid: Gains,
+    /// Motor current the loop's output is bounded to, A.
+    pub current_limit_a: f64,
+    /// Largest duty change per second on this bench, 1/s.
+    pub max_slew_per_s: f64,
+}
+
+/// The defaults of a speed test on the mounted bench.
+#[utoipa::path(get, path = "/speed-tests/defaults", tag = "speed tests",
+    responses((status = 200, description = "The defaults", body = SpeedTestDefaults)))]
+pub async fn speed_test_defaults(State(state): State<AppState>) -> ApiJson<SpeedTestDefaults> {
     let b0 = speed_test_b0(&state);
     let info = state.info();
     let req = SpeedTestRequest::default();
-    ApiJson(
-        json!({"b0": b0.b0, "b0_source": b0.source, "b0_params_id": b0.params_id,
-        "b0_note": b0.note, "rate_hz": info.loop_rate_hz,
-        "supply_v": info.supply_v, "max_rpm": info.max_rpm(), "step": info.default_step(),
-        "adrc": req.gains(b0.b0), "pid": SpeedTestRequest {
-            controller: crate::speed_test::ControllerKind::Pid, ..req }.gains(b0.b0),
-        "current_limit_a": info.speed_bounds().i_max_a,
-        "max_slew_per_s": info.limits.max_slew_per_s}),
-    )
+    let pid = SpeedTestRequest {
+        controller: crate::speed_test::ControllerKind::Pid,
+        ..req.clone()
+    };
+    ApiJson(SpeedTestDefaults {
+        b0: b0.b0,
+        b0_source: b0.source,
+        b0_params_id: b0.params_id,
+        b0_note: b0.note,
+        rate_hz: info.loop_rate_hz,
+        supply_v: info.supply_v,
+        max_rpm: info.max_rpm(),
+        step: info.default_step(),
+        adrc: req.gains(b0.b0),
+        pid: pid.gains(b0.b0),
+        current_limit_a: info.speed_bounds().i_max_a,
+        max_slew_per_s: info.limits.max_slew_per_s,
+    })
 }
 
-/// `GET /api/speed-tests/{id}`.
+/// A speed test: its state, and its report (series, metrics, gains) once it has ended.
+#[utoipa::path(get, path = "/speed-tests/{id}", tag = "speed tests", params(JobPath),
+    responses(
+        (status = 200, description = "The job", body = Job<SpeedTestReport>),
+        (status = 404, description = "No such speed test", body = ErrorBody),
+        (status = 500, description = "Its stored run is unreadable (`run_unreadable`)", body = ErrorBody),
+    ))]
 pub async fn get_speed_test(
     State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<ApiJson<Value>, ApiError> {
-    job_json(&state, &id, JobKind::SpeedTest).map(ApiJson)
+    Path(JobPath { id }): Path<JobPath>,
+) -> Result<ApiJson<Job<SpeedTestReport>>, ApiError> {
+    jobs::job::<SpeedTestReport>(&state, &id).map(ApiJson)
 }
 
-/// `DELETE /api/speed-tests/{id}`: cancels (the motor goes to zero).
+/// Cancels a speed test: the motor goes to zero; the series so far is stored.
+#[utoipa::path(post, path = "/speed-tests/{id}/cancel", tag = "speed tests", params(JobPath),
+    responses(
+        (status = 200, description = "Cancelled, or had already ended", body = CancelResponse),
+        (status = 404, description = "No such speed test", body = ErrorBody),
+        (status = 500, description = "Its stored run is unreadable (`run_unreadable`)", body = ErrorBody),
+    ))]
 pub async fn cancel_speed_test(
     State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<ApiJson<Value>, ApiError> {
-    cancel(&state, &id, JobKind::SpeedTest).await
+    Path(JobPath { id }): Path<JobPath>,
+) -> Result<ApiJson<CancelResponse>, ApiError> {
+    jobs::cancel(&state, &id, JobKind::SpeedTest).await.map(ApiJson)
+}
+
+/// Deletes a speed test: cancelled if live (the motor to zero), its run removed.
+#[utoipa::path(delete, path = "/speed-tests/{id}", tag = "speed tests", params(JobPath),
+    responses(
+        (status = 200, description = "Deleted", body = Deleted),
+        (status = 404, description = "No such speed test", body = ErrorBody),
+        (status = 500, description = "The run could not be removed", body = ErrorBody),
+    ))]
+pub async fn delete_speed_test(
+    State(state): State<AppState>,
+    Path(JobPath { id }): Path<JobPath>,
+) -> Result<ApiJson<Deleted>, ApiError> {
+    jobs::delete(&state, &id, JobKind::SpeedTest).await.map(ApiJson)
 }

@@ -140,13 +140,18 @@ async fn serve(args: Args, data: PathBuf) -> anyhow::Result<()> {
         data.display()
     );
     // Not a graceful shutdown: open SSE streams never end by themselves.
-    let served = tokio::select! {
-        r = axum::serve(listener, app).into_future() => r.context("serving"),
-        () = shutdown_signal() => {
-            eprintln!("thrustlab: stopping: motor to zero");
-            Ok(())
-        }
+    let stopping = async {
+        shutdown_signal().await;
+        eprintln!("thrustlab: stopping: motor to zero");
     };
+    let served = thrustlab::serve::serve(
+        listener,
+        app,
+        thrustlab::serve::ServeOptions::default(),
+        stopping,
+    )
+    .await
+    .context("serving");
     // Whatever ended the server, the motor goes to zero.
     rig.shutdown().await;
     served

@@ -162,7 +162,7 @@ async fn test(
         label: None,
     };
     req.validate(info.max_rpm(), &default_step)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", flag_of(&e)))?;
+        .map_err(|e| anyhow::anyhow!("{}: {}", flag_of(&e.field), e.message))?;
     let b0 = default_b0(params, &info.prop, info.b0());
     let rate = req.rate_hz.unwrap_or(info.loop_rate_hz);
     let controller = req

@@ -17,9 +17,16 @@ use tower::ServiceExt;
 pub const ALICE: &str = "alice-session-0001";
 pub const BOB: &str = "bob-session-00002";
 
+/// Admits the test sessions ALICE and BOB into `st` (as if the server had issued them).
+pub fn admit(st: AppState) -> AppState {
+    st.sessions.admit(ALICE);
+    st.sessions.admit(BOB);
+    st
+}
+
 /// State on the virtual 15x8 rig, loopback:8080, data in `dir`.
 pub fn state(dir: &std::path::Path) -> AppState {
-    AppState::with_virtual_rig("15x8", dir, SecurityConfig::loopback(8080)).unwrap()
+    admit(AppState::with_virtual_rig("15x8", dir, SecurityConfig::loopback(8080)).unwrap())
 }
 
 /// State on a virtual rig configured by `cfg` (paced links, ESC thresholds...), described
@@ -35,12 +42,12 @@ pub fn state_with_rig(
     let (stand, truth) = LinkedStand::virtual_rig_with(cfg).unwrap();
     let mut info = thrustlab::RigInfo::from_truth(&truth, "15x8");
     edit(&mut info);
-    AppState::new(
+    admit(AppState::new(
         RigHandle::spawn(Box::new(stand), RuntimeConfig::networked(info.limits)),
         info,
         thrustlab::storage::Storage::open(dir).unwrap(),
         SecurityConfig::loopback(8080),
-    )
+    ))
 }
 
 /// Waits until the virtual rig's ESC and board have both answered (arming needs a live

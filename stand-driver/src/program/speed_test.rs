@@ -46,8 +46,9 @@ pub trait SpeedController: Send {
 }
 
 /// The reference: `from_rpm` for `pre_s` (the spin-up), then `to_rpm` for `hold_s`.
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(as = SpeedStep)]
 pub struct StepSpec {
     /// Speed before the step, r/min.
     pub from_rpm: f64,
@@ -137,7 +138,8 @@ pub struct Record {
 }
 
 /// Step-response metrics.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[schema(as = StepMetrics)]
 pub struct Metrics {
     /// 10–90 % rise time, s (`null` if never reached).
     pub rise_time_s: Option<f64>,
@@ -222,7 +224,7 @@ pub fn link_advice(stale: usize, cycles: usize, rate_hz: f64) -> Option<String> 
 }
 
 /// What a finished test reports (the series decimated to at most 3000 points).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct SpeedTestResult {
     /// How the test ended.
     pub outcome: Outcome,
@@ -239,7 +241,7 @@ pub struct SpeedTestResult {
     /// Disturbance estimate f̂, in [`Self::disturbance_unit`].
     pub disturbance: Vec<f64>,
     /// `rad/s^2`.
-    pub disturbance_unit: &'static str,
+    pub disturbance_unit: String,
     /// The step metrics.
     pub metrics: Metrics,
     /// Achieved loop rate, Hz.
@@ -289,7 +291,7 @@ impl SpeedTestResult {
             duty: decimate(&rec.duty, every),
             voltage_v: decimate(&rec.voltage_v, every),
             disturbance: decimate(&rec.disturbance, every),
-            disturbance_unit: "rad/s^2",
+            disturbance_unit: "rad/s^2".into(),
             metrics: m,
             rate_hz: rate,
             target_rate_hz: target_hz,

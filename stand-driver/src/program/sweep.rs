@@ -26,7 +26,7 @@ pub const PERIOD: Duration = Duration::from_millis(4);
 
 /// One measured step, as the API and the step tables show it (a compact view of its
 /// [`StepSummary`]).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct StepResult {
     /// Demand commanded, 0..1 (duty, or the normalised throttle of a `throttle_us` plan).
     pub duty: f64,

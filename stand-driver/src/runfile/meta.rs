@@ -90,7 +90,7 @@ impl Default for AirMeta {
 
 /// How a run (a sweep, a speed test) ended: the one outcome type of the rig runtime, as
 /// `run.json` stores it and the API reports it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(tag = "status", rename_all = "snake_case")]
 pub enum Outcome {
     /// Still running (or killed before it could say otherwise).

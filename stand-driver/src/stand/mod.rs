@@ -94,7 +94,7 @@ impl From<ClientError> for StandError {
 }
 
 /// What a stand says about itself (for run metadata and the pages).
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct StandInfo {
     /// `virtual` or the addresses of the hardware.
     pub label: String,

@@ -28,7 +28,7 @@ pub const MAX_RAMP_S: f64 = 600.0;
 pub const MIN_MEASURE_S: f64 = 0.02;
 
 /// What the command values of a plan mean.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum CommandUnit {
     /// VESC duty cycle, `0..=1` (armature voltage = duty × bus voltage).
@@ -66,7 +66,7 @@ impl CommandUnit {
 }
 
 /// The shape of a plan.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Shape {
     /// `count` evenly spaced commands from `from` to `to` inclusive.
@@ -111,7 +111,7 @@ fn default_repeats() -> u32 {
 }
 
 /// A sweep plan (see the module docs for the format).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct SweepPlan {
     /// The commands.
     #[serde(flatten)]
