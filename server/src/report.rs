@@ -320,10 +320,16 @@ fn plan(r: &Run) -> Vec<Fact> {
         ),
         Fact::new(
             "Slew limit",
-            p.slew_per_s.map_or_else(
-                || "none (commands step at once)".to_owned(),
-                |s| format!("{} per s", cmd(s)),
-            ),
+            // The plan may ask for less than the bench's limit; only an identification
+            // sweep goes without it.
+            if meta.unslewed {
+                "none: an identification sweep (commands step at once)".to_owned()
+            } else {
+                match p.slew_per_s {
+                    Some(s) if s < l.max_slew_per_s => format!("{} per s (the plan's)", cmd(s)),
+                    _ => format!("{} per s (the bench's limit)", cmd(l.max_slew_per_s)),
+                }
+            },
         ),
         Fact::new(
             "Order",

@@ -137,6 +137,131 @@ impl Limits {
     pub fn slew(&self) -> SlewLimit {
         SlewLimit::per_second(self.max_slew_per_s).unwrap_or(SlewLimit::PerSecond(0.5))
     }
+
+    /// Every limit: its field, its name in words, its unit and which way is tighter.
+    pub const FIELDS: [LimitField; 10] = [
+        LimitField::upper("max_current_a", "Battery current", "A"),
+        LimitField::lower("min_voltage_v", "Battery voltage, lowest", "V"),
+        LimitField::upper("max_voltage_v", "Battery voltage, highest", "V"),
+        LimitField::upper("max_speed_rpm", "Speed", "r/min"),
+        LimitField::upper("max_thrust_n", "Thrust", "N"),
+        LimitField::upper("max_torque_nm", "Torque", "N·m"),
+        LimitField::upper("max_temperature_c", "Temperature", "°C"),
+        LimitField::upper("max_vibration_m_s2", "Vibration", "m/s²"),
+        LimitField::upper("link_timeout_s", "Telemetry silence", "s"),
+        LimitField::upper(
+            "max_slew_per_s",
+            "Command slew (fraction of full range)",
+            "1/s",
+        ),
+    ];
+
+    /// The value of the limit `field` (one of [`Limits::FIELDS`]).
+    pub fn get(&self, field: &str) -> Option<f64> {
+        Some(match field {
+            "max_current_a" => self.max_current_a,
+            "min_voltage_v" => self.min_voltage_v,
+            "max_voltage_v" => self.max_voltage_v,
+            "max_speed_rpm" => self.max_speed_rpm,
+            "max_thrust_n" => self.max_thrust_n,
+            "max_torque_nm" => self.max_torque_nm,
+            "max_temperature_c" => self.max_temperature_c,
+            "max_vibration_m_s2" => self.max_vibration_m_s2,
+            "link_timeout_s" => self.link_timeout_s,
+            "max_slew_per_s" => self.max_slew_per_s,
+            _ => return None,
+        })
+    }
+
+    /// Checks that these limits may replace the `bench`'s: every value finite and above
+    /// zero, and each at least as tight as the bench's (a maximum no higher, the lowest
+    /// voltage no lower, and still below the highest). A user may tighten a bench's
+    /// limits, never loosen them.
+    pub fn within(&self, bench: &Limits) -> Result<(), LimitError> {
+        for f in Self::FIELDS {
+            let (v, b) = (
+                self.get(f.field).unwrap_or(f64::NAN),
+                bench.get(f.field).unwrap_or(f64::NAN),
+            );
+            let err = |message: String| LimitError {
+                field: f.field,
+                message,
+            };
+            if !(v.is_finite() && v > 0.0) {
+                return Err(err(format!(
+                    "{} must be a number above 0 {}, got {v}",
+                    f.name, f.unit
+                )));
+            }
+            if f.lower_bound && v < b {
+                return Err(err(format!(
+                    "{} {v} {u} is below this bench's {b} {u}: a limit may only be tightened (raise it to {b} {u} or more)",
+                    f.name,
+                    u = f.unit
+                )));
+            }
+            if !f.lower_bound && v > b {
+                return Err(err(format!(
+                    "{} {v} {u} is above this bench's {b} {u}: a limit may only be tightened (lower it to {b} {u} or less)",
+                    f.name,
+                    u = f.unit
+                )));
+            }
+        }
+        if self.min_voltage_v >= self.max_voltage_v {
+            return Err(LimitError {
+                field: "min_voltage_v",
+                message: format!(
+                    "the lowest battery voltage {} V must stay below the highest, {} V",
+                    self.min_voltage_v, self.max_voltage_v
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// One field of [`Limits`], described for people.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct LimitField {
+    /// The field's name in [`Limits`] (and in JSON).
+    pub field: &'static str,
+    /// What it limits, in words.
+    pub name: &'static str,
+    /// Its unit.
+    pub unit: &'static str,
+    /// True for a lowest value (tighter is higher), false for a highest (tighter is lower).
+    pub lower_bound: bool,
+}
+
+impl LimitField {
+    const fn upper(field: &'static str, name: &'static str, unit: &'static str) -> Self {
+        Self {
+            field,
+            name,
+            unit,
+            lower_bound: false,
+        }
+    }
+
+    const fn lower(field: &'static str, name: &'static str, unit: &'static str) -> Self {
+        Self {
+            field,
+            name,
+            unit,
+            lower_bound: true,
+        }
+    }
+}
+
+/// Why limits were refused: the field at fault and what is wrong with it, with units.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct LimitError {
+    /// The field of [`Limits`] at fault.
+    pub field: &'static str,
+    /// What is wrong, in words with the unit.
+    pub message: String,
 }
 
 /// Why the motor was cut.
@@ -456,7 +581,8 @@ impl SafetyMonitor {
         }
     }
 
-    /// Replaces the limits (another bench was mounted); the state is kept.
+    /// Replaces the limits (another bench was mounted, or the user tightened them: the
+    /// runtime checks [`Limits::within`] first); the state is kept.
     pub fn set_limits(&mut self, limits: Limits) {
         self.limits = limits;
     }

@@ -11,7 +11,7 @@ use stand_driver::command::{Duty, SlewLimit};
 use stand_driver::program::{Program, Step};
 use stand_driver::runfile::Outcome;
 use stand_driver::runtime::{
-    NETWORK_LEASE, Refusal, RigHandle, RuntimeConfig, TELEMETRY_PERIOD, TokioClock,
+    NETWORK_LEASE, Refusal, RigHandle, RuntimeConfig, SetLimitsError, TELEMETRY_PERIOD, TokioClock,
 };
 use stand_driver::safety::{CutoffReason, Limits};
 use stand_driver::stand::{Sample, Stand, StandError, StandInfo};
@@ -550,4 +550,96 @@ async fn shutdown_and_dropping_every_handle_stop_the_motor() {
     tokio::time::sleep(Duration::from_millis(50)).await;
     assert_eq!(fake.last_duty(), 0.0);
     assert_eq!(fake.with(|s| s.stops), 1);
+}
+
+#[tokio::test(start_paused = true)]
+async fn limits_can_be_tightened_at_rest_by_the_controller_never_loosened() {
+    let fake = Fake::default();
+    let rig = runtime(&fake, Some(NETWORK_LEASE)).await;
+    let bench = limits();
+    assert_eq!(rig.status().bench_limits, bench);
+    let tight = Limits {
+        max_current_a: 30.0,
+        ..bench
+    };
+
+    // Nobody controls the rig: anyone may tighten.
+    rig.set_limits("b", tight).await.unwrap();
+    assert_eq!(rig.status().limits, tight);
+    assert_eq!(rig.status().bench_limits, bench, "the bench's own stay");
+
+    // Loosening past the bench, a lower under-voltage cut, zero and NaN are refused with
+    // the field named; the limits in force do not change.
+    for (bad, field) in [
+        (
+            Limits {
+                max_current_a: bench.max_current_a + 1.0,
+                ..bench
+            },
+            "max_current_a",
+        ),
+        (
+            Limits {
+                min_voltage_v: bench.min_voltage_v - 1.0,
+                ..bench
+            },
+            "min_voltage_v",
+        ),
+        (
+            Limits {
+                max_thrust_n: 0.0,
+                ..bench
+            },
+            "max_thrust_n",
+        ),
+        (
+            Limits {
+                max_slew_per_s: f64::NAN,
+                ..bench
+            },
+            "max_slew_per_s",
+        ),
+        (
+            Limits {
+                min_voltage_v: bench.max_voltage_v,
+                ..bench
+            },
+            "min_voltage_v",
+        ),
+    ] {
+        match rig.set_limits("b", bad).await {
+            Err(SetLimitsError::Invalid(e)) => assert_eq!(e.field, field, "{e}"),
+            other => panic!("{field}: {other:?}"),
+        }
+        assert_eq!(rig.status().limits, tight);
+    }
+
+    // The controller holds the rig: only it may change them, and only at rest.
+    rig.arm("a").await.unwrap();
+    assert_eq!(
+        rig.set_limits("b", bench).await,
+        Err(SetLimitsError::Refused(Refusal::Busy))
+    );
+    rig.set_duty("a", Duty::new(0.2).unwrap()).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert_eq!(
+        rig.set_limits("a", bench).await,
+        Err(SetLimitsError::Refused(Refusal::MotorRunning))
+    );
+    rig.set_duty("a", Duty::ZERO).await.unwrap();
+    tokio::time::sleep(TELEMETRY_PERIOD * 2).await;
+
+    // The tightened limit is the one that trips: 40 A is under the bench's 70 A, over 30 A.
+    fake.with(|s| s.battery_current_a = 40.0);
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    let c = rig.status().cutoff.expect("the tightened limit tripped");
+    assert_eq!(
+        (c.reason, c.value, c.limit),
+        (CutoffReason::OverCurrent, 40.0, 30.0)
+    );
+    assert_eq!(fake.last_duty(), 0.0);
+
+    // Back to the bench's own (tighter or equal is all that is asked).
+    rig.set_limits("a", bench).await.unwrap();
+    assert_eq!(rig.status().limits, bench);
 }

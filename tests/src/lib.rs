@@ -408,6 +408,22 @@ impl Browser {
             .context("the rig did not report armed after confirming the dialog")
     }
 
+    /// On the sweep page (open, the rig armed by it): starts the short sweep the browser
+    /// tests share, five steps of the 15×8 from 20 % to 80 % duty, 0.8 s each.
+    pub async fn start_short_sweep(&self) -> anyhow::Result<()> {
+        self.select("#prop", "15x8").await?;
+        for (id, value) in [
+            ("#from", "0.2"),
+            ("#to", "0.8"),
+            ("#count", "5"),
+            ("#settle_s", "0.5"),
+            ("#measure_s", "0.3"),
+        ] {
+            self.fill(id, value).await?;
+        }
+        self.click("#start-sweep").await
+    }
+
     /// Waits until the status bar shows `status` (`armed`, `disarmed`, `CUT OFF`).
     pub async fn wait_status(&self, status: &str, timeout: Duration) -> anyhow::Result<()> {
         let js = format!(

@@ -51,7 +51,22 @@ async fn a_case1_simulation_of_both_controllers_runs_from_the_altitude_page() ->
                 assert!(v.is_finite() && v >= 0.0, "{ctrl} {metric} = {v}");
             }
         }
+        // The metrics name their windows: case 1's stable stage and its ±0.5 m band.
+        let labels = browser
+            .client
+            .execute(
+                "const l = {}; for (const th of document.querySelectorAll('#sim-metrics th[data-metric]')) l[th.dataset.metric] = th.textContent; return l;",
+                vec![],
+            )
+            .await?;
+        let label = |m: &str| labels[m].as_str().unwrap_or("").to_owned();
+        assert!(label("mean_abs_error_m").contains("140–200 s"), "{labels}");
+        assert!(label("converge_time_s").contains("±0.5 m"), "{labels}");
+        assert!(label("max_abs_error_m").contains("first disturbance (100 s)"), "{labels}");
+        let windows = browser.text("#sim-windows").await?;
+        assert!(windows.contains("stable stage 140–200 s") && windows.contains("±0.5 m band"), "{windows}");
         browser.screenshot("altitude-case1").await?;
+        browser.screenshot_at("altitude-metrics", "#sim-metrics").await?;
 
         // A small Monte Carlo study adds the p5–p95 envelope and its summary.
         browser.fill("#mc-runs", "20").await?;

@@ -117,6 +117,28 @@ async fn a_speed_step_test_runs_from_the_speed_page() -> anyhow::Result<()> {
             )
             .await?;
         assert_eq!(overlaid, json!(true), "test #1 overlaid on test #2");
+
+        // A reload rebuilds the tests from the server's runs: the overlay and the form stay.
+        browser.fill("#pre_s", "0.5").await?;
+        browser.open(&server.url("/speed")).await?;
+        browser
+            .wait_js(
+                "const c = window.__charts['speed-chart']; return document.querySelectorAll('#history tbody tr').length === 2 && \
+                 c.has('test 1') && c.points('test 1').length > 100 && c.has('speed');",
+                Duration::from_secs(10),
+            )
+            .await?;
+        let ticked = browser
+            .find("#history tbody tr:last-child input[type=checkbox]")
+            .await?
+            .prop("checked")
+            .await?;
+        assert_eq!(ticked.as_deref(), Some("true"), "the overlay is still ticked");
+        let pre = browser.find("#pre_s").await?.prop("value").await?;
+        assert_eq!(pre.as_deref(), Some("0.5"), "the form survives a reload");
+        let kind = browser.find("#controller-kind").await?.prop("value").await?;
+        assert_eq!(kind.as_deref(), Some("pid"));
+        browser.screenshot("speed-after-reload").await?;
         browser.select("#controller-kind", "adrc").await?;
 
         // The gains go to the altitude page.
@@ -129,6 +151,18 @@ async fn a_speed_step_test_runs_from_the_speed_page() -> anyhow::Result<()> {
             .await?;
         let omega_o = browser.find("#sl-omega_o").await?.prop("value").await?;
         assert_eq!(omega_o.as_deref(), Some("150"));
+        assert!(browser.js_errors().await?.is_empty());
+
+        // The runs page plots a stored speed test again: its step response.
+        browser.open(&server.url("/runs")).await?;
+        browser.select("#kind-filter", "speed_test").await?;
+        browser.wait_for("#runs-table .replot-run", Duration::from_secs(5)).await?;
+        browser.click("#runs-table .replot-run").await?;
+        let n = browser
+            .wait_chart("replot-speed-chart", Duration::from_secs(10))
+            .await?;
+        assert!(n > 200, "speed and reference re-plotted: {n}");
+        browser.screenshot_at("runs-replot-speed", "#replot-speed-chart").await?;
         assert!(browser.js_errors().await?.is_empty());
         anyhow::Ok(())
     })

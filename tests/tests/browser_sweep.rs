@@ -12,13 +12,7 @@ async fn sweeps_of_both_propellers_are_fitted_side_by_side_on_the_identify_page(
     browser_test(async |browser, server| {
         browser.open(&server.url("/sweep")).await?;
         browser.arm_via_dialog().await?;
-        browser.select("#prop", "15x8").await?;
-        browser.fill("#from", "0.2").await?;
-        browser.fill("#to", "0.8").await?;
-        browser.fill("#count", "5").await?;
-        browser.fill("#settle_s", "0.5").await?;
-        browser.fill("#measure_s", "0.3").await?;
-        browser.click("#start-sweep").await?;
+        browser.start_short_sweep().await?;
 
         // Done: five step means (the live samples are replaced by them).
         browser
@@ -103,8 +97,8 @@ async fn sweeps_of_both_propellers_are_fitted_side_by_side_on_the_identify_page(
             )
             .await?;
         let rows = rows.to_string();
-        assert!(rows.contains("c_th"), "c_th row: {rows}");
-        assert!(rows.contains("c_q"), "c_q row: {rows}");
+        assert!(rows.contains("C_th"), "C_th row: {rows}");
+        assert!(rows.contains("C_q"), "C_q row: {rows}");
         let href = browser.find("#download-params").await?.attr("href").await?;
         assert!(
             href.as_deref().is_some_and(|h| h.starts_with("/api/params/")),

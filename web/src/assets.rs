@@ -5,6 +5,11 @@ pub const ASSETS: &[(&str, &str, &[u8])] = &[
     ("style.css", CSS, include_bytes!("../static/style.css")),
     ("app.js", JS, include_bytes!("../static/app.js")),
     ("chart.js", JS, include_bytes!("../static/chart.js")),
+    (
+        "performance.js",
+        JS,
+        include_bytes!("../static/performance.js"),
+    ),
     ("rig.js", JS, include_bytes!("../static/rig.js")),
     ("sweep.js", JS, include_bytes!("../static/sweep.js")),
     ("identify.js", JS, include_bytes!("../static/identify.js")),

@@ -2,18 +2,20 @@
 // thrust, observer error, Monte Carlo envelope and the metrics table.
 'use strict';
 (() => {
-  const { $, api, num, fmt, sig } = TL;
+  const { $, api, num, fmt, sig, thrust: unit } = TL;
   const small = { height: 230 };
   const alt = new TLChart.Chart('altitude-chart', { title: 'Altitude', xLabel: 'time (s)', yLabel: 'altitude z (m)',
     empty: 'run a simulation' });
-  const thrust = new TLChart.Chart('thrust-chart', { ...small, title: 'Thrust', xLabel: 'time (s)', yLabel: 'thrust (N)' });
+  const thrust = new TLChart.Chart('thrust-chart', { ...small, title: 'Thrust', xLabel: 'time (s)', yLabel: unit.label() });
   const obs = new TLChart.Chart('observer-chart', { ...small, title: 'Observer error', xLabel: 'time (s)', yLabel: 'observer error (m)' });
   const env = new TLChart.Chart('envelope-chart', { ...small, title: 'Monte Carlo altitude envelope', xLabel: 'time (s)',
     yLabel: 'altitude z (m)', empty: 'no Monte Carlo runs' });
   const COLORS = { adrc: '#0b63c5', pid: '#d9480f' };
   const LABELS = { adrc: 'ADRC', pid: 'PID' };
 
-  // Gains handed over by the speed page's "send to altitude".
+  // The form as the user left it; gains handed over by the speed page's "send to altitude"
+  // take precedence.
+  TL.remember('sim-form', 'altitude');
   try {
     const saved = JSON.parse(sessionStorage.getItem('thrustlab.speed_loop') || 'null');
     if (saved && typeof saved.omega_o === 'number') {
@@ -42,33 +44,68 @@
     return body;
   }
 
-  // Names of the simulation's figures of merit (control/src/scenario.rs `Metrics`), with units.
-  const METRIC_NAMES = {
-    mean_abs_error_m: 'mean |z − r| (m)',
-    mean_error_m: 'mean z − r (m)',
-    rms_error_m: 'RMS z − r (m)',
-    max_abs_error_m: 'max |z − r| after the first disturbance (m)',
-    converge_time_s: 'convergence time (s)',
-    recovery_time_s: 'recovery time (s)',
-    iae_m_s: 'IAE ∫|e| dt (m·s)',
-    itae_m_s2: 'ITAE ∫t|e| dt (m·s²)',
-    control_effort_n_s: 'control effort ∫|F_ref| dt (N·s)',
-    total_variation_n: 'thrust demand total variation (N)',
-    energy_j: 'electrical energy (J)',
-    saturation_time_s: 'time at a voltage limit (s)',
-    observer_altitude_rms_m: 'observer RMS ẑ − z (m)',
-    observer_disturbance_rms_m_s2: 'observer RMS f̂ − f (m/s²)',
-    observer_disturbance_final_m_s2: 'observer final |f̂ − f| (m/s²)',
-    diverged: 'diverged',
-  };
+  // The built-in scenarios (GET /api/scenarios): the windows the metrics are taken over.
+  let scenarios = {};
+  api('GET', '/api/scenarios').then((list) => {
+    for (const sc of list || []) scenarios[sc.name] = sc;
+    showWindows();
+    if (lastResult) showResult(lastResult);
+  }, (e) => TL.setText('sim-windows', `The scenarios' windows are not known: ${e.message}`));
+
+  /** When the first disturbance (gust or constant wind) starts, s, if there is one. */
+  function disturbanceStart(sc) {
+    const w = (sc && sc.wind) || {};
+    const starts = [...(w.gusts || []).map((g) => g.start_s), ...(w.constant || []).map((c) => c.start_s)]
+      .filter((t) => typeof t === 'number');
+    return starts.length ? Math.min(...starts) : null;
+  }
+
+  /** The averaging window and the band of scenario `name`, in words, beside the metrics. */
+  function showWindows() {
+    const sc = scenarios[$('scenario').value];
+    if (!sc) return;
+    const [a, b] = sc.stable_stage_s;
+    const d = disturbanceStart(sc);
+    TL.setText('sim-windows', `${sc.name}: the mean, RMS and observer errors are averaged over the stable stage ${fmt(a, 0)}–${fmt(b, 0)} s; `
+      + `convergence time is when |z − r| last left the ±${sig(sc.band_m)} m band (and stayed inside to the end)`
+      + `${d === null ? '' : `; the maximum error and the recovery time count from the first disturbance at ${fmt(d, 0)} s`}.`);
+  }
+  $('scenario').addEventListener('change', showWindows);
+
+  /** Names of the simulation's figures of merit (control/src/scenario.rs `Metrics`), with units and windows. */
+  function metricNames(sc) {
+    const stage = sc ? ` over ${fmt(sc.stable_stage_s[0], 0)}–${fmt(sc.stable_stage_s[1], 0)} s` : ' over the stable stage';
+    const band = sc ? `±${sig(sc.band_m)} m` : 'the band';
+    const d = disturbanceStart(sc);
+    const from = d === null ? 'from the stable stage' : `from the first disturbance (${fmt(d, 0)} s)`;
+    return {
+      mean_abs_error_m: `mean |z − r|${stage} (m)`,
+      mean_error_m: `mean z − r${stage} (m)`,
+      rms_error_m: `RMS z − r${stage} (m)`,
+      max_abs_error_m: `max |z − r| ${from} (m)`,
+      converge_time_s: `convergence time: |z − r| within ${band} from then on (s)`,
+      recovery_time_s: `recovery time: ${from} until within ${band} (s)`,
+      iae_m_s: 'IAE ∫|e| dt, whole run (m·s)',
+      itae_m_s2: 'ITAE ∫t|e| dt, whole run (m·s²)',
+      control_effort_n_s: 'control effort ∫|F_ref| dt (N·s)',
+      total_variation_n: 'thrust demand total variation (N)',
+      energy_j: 'electrical energy (J)',
+      saturation_time_s: 'time at a voltage limit (s)',
+      observer_altitude_rms_m: `observer RMS ẑ − z${stage} (m)`,
+      observer_disturbance_rms_m_s2: `observer RMS f̂ − f${stage} (m/s²)`,
+      observer_disturbance_final_m_s2: 'observer |f̂ − f| at the end (m/s²)',
+      diverged: 'diverged',
+    };
+  }
+  let METRIC_NAMES = metricNames(null);
   // Metrics whose null means "never happened" rather than "does not apply".
   const NULL_MEANS_NOT_REACHED = new Set(['converge_time_s', 'recovery_time_s']);
 
   function metricLabel(key) {
     if (METRIC_NAMES[key]) return METRIC_NAMES[key];
     const units = [['_m_s2', 'm/s²'], ['_m_s', 'm·s'], ['_n_s', 'N·s'], ['_m', 'm'], ['_s', 's'], ['_n', 'N'], ['_j', 'J'], ['_pct', '%']];
-    for (const [suffix, unit] of units) {
-      if (key.endsWith(suffix)) return `${key.slice(0, -suffix.length).replace(/_/g, ' ')} (${unit})`;
+    for (const [suffix, u] of units) {
+      if (key.endsWith(suffix)) return `${key.slice(0, -suffix.length).replace(/_/g, ' ')} (${u})`;
     }
     return key.replace(/_/g, ' ');
   }
@@ -80,7 +117,11 @@
     return String(v);
   }
 
+  let lastResult = null;
   function showResult(result) {
+    lastResult = result;
+    METRIC_NAMES = metricNames(scenarios[result.scenario]);
+    thrust.setLabels({ yLabel: unit.label() });
     const ctrls = result.controllers || {};
     const names = Object.keys(ctrls);
     alt.clear();
@@ -99,7 +140,7 @@
       alt.addSeries(name, { color, label, width: 2.2 });
       alt.setData(name, s.t_s || [], s.z_m || []);
       thrust.addSeries(name, { color, label });
-      thrust.setData(name, s.t_s || [], s.thrust_n || []);
+      thrust.setData(name, s.t_s || [], (s.thrust_n || []).map((n) => unit.of(n)));
       if ((s.observer_error_m || []).some((v) => typeof v === 'number' && Number.isFinite(v))) {
         obs.addSeries(name, { color, label });
         obs.setData(name, s.t_s || [], s.observer_error_m);
@@ -239,6 +280,8 @@
       TL.showError(err);
     }
   });
+
+  TL.on('units', () => { if (lastResult) showResult(lastResult); else thrust.setLabels({ yLabel: unit.label() }); });
 
   TL.liveJob('simulation').then((id) => { if (id) follow(id); });
 })();

@@ -5,7 +5,9 @@
 // - the lease: while this page controls the rig it sends a heartbeat every 500 ms; a page
 //   that stops (closed, frozen, or throttled below one request per 2 s) loses the rig and
 //   the motor stops (a background tab's timers still fire about once a second: it keeps it),
-// - one EventSource on /api/stream per page, fanned out to the page scripts (TL.on).
+// - one EventSource on /api/stream per page, fanned out to the page scripts (TL.on),
+// - the thrust unit the user chose (TL.thrust; SI inside, converted only for display) and
+//   the page settings the browser remembers (TL.remember, TL.memory).
 'use strict';
 
 window.__errors = [];
@@ -18,13 +20,28 @@ window.addEventListener('unhandledrejection', (e) => {
 });
 
 const TL = (() => {
-  /** An API call that failed; `message` names the request and what the server said. */
+  /**
+   * An API call that failed. `message` is what the server said, in words (it names the
+   * field and the unit); `detail` is the request and status, for the curious (the error
+   * banner shows it on hover); `field` is the request field at fault, when there is one.
+   */
   class ApiError extends Error {
-    constructor(status, code, message) {
+    constructor(status, code, message, detail, field) {
       super(message);
       this.status = status;
       this.code = code;
+      this.detail = detail || '';
+      this.field = field || null;
     }
+  }
+
+  /** What an HTTP status means, for an answer that carries no message of its own. */
+  function statusWords(status) {
+    if (status === 401 || status === 403) return 'the server refused the request (reload the page to get a new session)';
+    if (status === 404) return 'the server has no such thing';
+    if (status === 413) return 'the request is too large';
+    if (status >= 500) return 'the server failed while answering (see its log)';
+    return 'the server refused the request';
   }
 
   async function api(method, path, body) {
@@ -33,11 +50,12 @@ const TL = (() => {
       opts.headers['Content-Type'] = 'application/json';
       opts.body = JSON.stringify(body);
     }
+    const detail = (status, code) => `${method} ${path} → ${status}${code ? ` ${code}` : ''}`;
     let resp;
     try {
       resp = await fetch(path, opts);
     } catch (e) {
-      throw new ApiError(0, 'network', `${method} ${path}: the server is unreachable (${e.message})`);
+      throw new ApiError(0, 'network', `The server does not answer: is thrustlab still running? (${e.message})`, `${method} ${path}`);
     }
     const text = await resp.text();
     let data = null;
@@ -46,15 +64,15 @@ const TL = (() => {
         data = JSON.parse(text);
       } catch (_) {
         if (resp.ok) {
-          throw new ApiError(resp.status, 'bad_json', `${method} ${path}: the answer is not JSON`);
+          throw new ApiError(resp.status, 'bad_json', 'The server sent an answer this page cannot read', detail(resp.status));
         }
       }
     }
     if (!resp.ok) {
       const err = data && data.error;
-      const what = (err && err.message) || resp.statusText || 'request failed';
-      throw new ApiError(resp.status, (err && err.code) || `http_${resp.status}`,
-        `${method} ${path} → ${resp.status} ${(err && err.code) || ''}: ${what}`);
+      const code = (err && err.code) || `http_${resp.status}`;
+      const words = (err && err.message) || statusWords(resp.status);
+      throw new ApiError(resp.status, code, words, detail(resp.status, code), err && err.field);
     }
     return data;
   }
@@ -66,14 +84,45 @@ const TL = (() => {
     if (el) el.textContent = text;
   }
 
+  /** The page's input for an API field (`plan.count` → `#count`, `max_thrust_n` → `#limit-max_thrust_n`). */
+  function fieldInput(field) {
+    const last = field.split('.').pop().replace(/\[\d+\]$/, '');
+    for (const id of [field, last, `limit-${field}`]) {
+      const el = document.getElementById(id);
+      if (el && /^(INPUT|SELECT|TEXTAREA)$/.test(el.tagName)) return el;
+    }
+    return null;
+  }
+
+  /**
+   * An error in words: an API message that starts with the request field at fault
+   * ("plan.count: …") names the page's field instead (its label, or nothing when the input
+   * says `data-label=""` because the message names it), and that field is marked.
+   */
+  function errorWords(err) {
+    const msg = (err && err.message) || String(err);
+    const field = err && err.field;
+    if (!field || !msg.startsWith(`${field}: `)) return msg;
+    const el = fieldInput(field);
+    if (!el) return msg;
+    el.classList.add('field-error');
+    el.addEventListener('input', () => el.classList.remove('field-error'), { once: true });
+    const rest = msg.slice(field.length + 2);
+    const label = el.closest('label');
+    const name = el.dataset.label !== undefined ? el.dataset.label
+      : label ? label.textContent.trim().split('\n')[0].trim() : el.getAttribute('aria-label') || '';
+    return name ? `${name}: ${rest}` : rest;
+  }
+
   /** Shows a dismissable error in the banner under the status bar (and in `where`, if given). */
   function showError(err, where) {
-    const msg = (err && err.message) || String(err);
+    const msg = errorWords(err);
     const banner = $('error-banner');
     if (banner) {
       banner.replaceChildren();
       const span = document.createElement('span');
       span.textContent = msg;
+      if (err && err.detail) span.title = err.detail;
       const close = document.createElement('button');
       close.type = 'button';
       close.className = 'btn btn-small';
@@ -136,8 +185,119 @@ const TL = (() => {
     return v;
   }
 
+  // --- thrust unit ----------------------------------------------------------------------
+  // SI inside: thrust is N everywhere in the data; the unit the user chose (remembered by
+  // the browser) applies only when a number is shown.
+  const THRUST_UNITS = {
+    N: { n: 1, digits: 2 },
+    gf: { n: 9.80665e-3, digits: 0 },
+    kgf: { n: 9.80665, digits: 3 },
+    lbf: { n: 4.4482216152605, digits: 3 },
+  };
+  const UNIT_KEY = 'thrustlab.thrust_unit';
+
+  function storageGet(key) {
+    try {
+      return localStorage.getItem(key);
+    } catch (_) {
+      return null;
+    }
+  }
+
+  function storageSet(key, value) {
+    try {
+      localStorage.setItem(key, value);
+    } catch (_) {
+      // Private mode or a full store: the choice holds until the page closes.
+    }
+  }
+
+  const thrust = {
+    /** The chosen unit: N, gf, kgf or lbf. */
+    unit() {
+      const u = storageGet(UNIT_KEY);
+      return THRUST_UNITS[u] ? u : 'N';
+    },
+    /** Chooses the unit, remembers it and tells the page (`TL.on('units', …)`). */
+    set(u) {
+      if (!THRUST_UNITS[u]) return;
+      storageSet(UNIT_KEY, u);
+      const sel = $('thrust-unit');
+      if (sel) sel.value = u;
+      emit('units', u);
+    },
+    /** Newtons in one `u` (default: the chosen unit). */
+    newtons(u = thrust.unit()) {
+      return (THRUST_UNITS[u] || THRUST_UNITS.N).n;
+    },
+    /** Newtons in the chosen unit (null stays null). */
+    of(n) {
+      return typeof n === 'number' ? n / THRUST_UNITS[thrust.unit()].n : n;
+    },
+    /** Newtons in the chosen unit, formatted. */
+    fmt(n, extraDigits = 0) {
+      return fmt(thrust.of(n), THRUST_UNITS[thrust.unit()].digits + extraDigits);
+    },
+    /** "thrust (kgf)"-style label. */
+    label(what = 'thrust') {
+      return `${what} (${thrust.unit()})`;
+    },
+  };
+
+  // --- remembered settings ---------------------------------------------------------------
+  /**
+   * Remembers the fields of `root` (a form or any element) in the browser under `key`: each
+   * input and select with an id, except those marked `data-remember="no"`, is restored now
+   * (marked `data-restored="yes"`, and a `change` event sent so that the page follows) and
+   * saved whenever it changes. Data stay on the server; only what the user typed is kept.
+   */
+  function remember(root, key) {
+    const el = typeof root === 'string' ? $(root) : root;
+    if (!el) return;
+    const store = `thrustlab.settings.${key}`;
+    const fields = () => [...el.querySelectorAll('input[id], select[id], textarea[id]')]
+      .filter((f) => f.dataset.remember !== 'no' && f.type !== 'button' && f.type !== 'submit');
+    let saved = {};
+    try {
+      saved = JSON.parse(storageGet(store) || '{}') || {};
+    } catch (_) {
+      saved = {};
+    }
+    for (const f of fields()) {
+      if (!Object.prototype.hasOwnProperty.call(saved, f.id)) continue;
+      const v = saved[f.id];
+      if (f.type === 'checkbox') f.checked = !!v;
+      else if (f.tagName === 'SELECT' && ![...f.options].some((o) => o.value === v)) continue;
+      else f.value = v;
+      f.dataset.restored = 'yes';
+      f.dispatchEvent(new Event('change', { bubbles: true }));
+    }
+    const save = () => {
+      const out = {};
+      for (const f of fields()) out[f.id] = f.type === 'checkbox' ? f.checked : f.value;
+      storageSet(store, JSON.stringify(out));
+    };
+    el.addEventListener('input', save);
+    el.addEventListener('change', save);
+  }
+
+  /** A remembered choice that is not a form field (which tests are overlaid, say). */
+  const memory = {
+    get(key, fallback) {
+      try {
+        const v = JSON.parse(storageGet(`thrustlab.${key}`));
+        return v === null ? fallback : v;
+      } catch (_) {
+        return fallback;
+      }
+    },
+    set(key, value) {
+      storageSet(`thrustlab.${key}`, JSON.stringify(value));
+    },
+  };
+
   // --- stream -------------------------------------------------------------------------
-  const listeners = { telemetry: [], job: [], open: [], lost: [] };
+  const listeners = { telemetry: [], job: [], open: [], lost: [], units: [] };
   let source = null;
 
   function on(event, fn) {
@@ -305,12 +465,15 @@ const TL = (() => {
     if (clear) clear.addEventListener('click', () => post('/api/rig/clear'));
 
     let lastTelemetry = 0;
+    let lastThrust = null;
     let streamed = { armed: null, cutoff: undefined };
     on('telemetry', (t) => {
       const now = performance.now();
       const cut = t.cutoff || null;
-      if (t.armed !== streamed.armed || cut !== streamed.cutoff) {
-        streamed = { armed: t.armed, cutoff: cut };
+      // Each record carries a new object: compare what the cutoff says, not the object.
+      const cutKey = cut ? JSON.stringify(cut) : null;
+      if (t.armed !== streamed.armed || cutKey !== streamed.cutoff) {
+        streamed = { armed: t.armed, cutoff: cutKey };
         // Keep the richer cutoff object (value, limit) from /api/rig when one is known.
         const cutoff = cut ? (lastState.cutoff || cut) : null;
         renderState({ armed: !!t.armed, cutoff });
@@ -318,9 +481,23 @@ const TL = (() => {
       }
       if (now - lastTelemetry > 100) {
         lastTelemetry = now;
-        setText('status-thrust', fmt(t.thrust_n, 2));
+        lastThrust = t.thrust_n;
+        setText('status-thrust', thrust.fmt(t.thrust_n));
         setText('status-speed', fmt(t.speed_rpm, 0));
       }
+    });
+    const unitSel = $('thrust-unit');
+    if (unitSel) {
+      unitSel.value = thrust.unit();
+      unitSel.addEventListener('change', () => thrust.set(unitSel.value));
+    }
+    const unitNames = () => {
+      for (const e of document.querySelectorAll('.thrust-unit')) e.textContent = thrust.unit();
+    };
+    unitNames();
+    on('units', () => {
+      unitNames();
+      setText('status-thrust', thrust.fmt(lastThrust));
     });
     on('lost', () => setText('control-note', 'live stream lost, reconnecting…'));
     on('open', () => refreshRig());
@@ -390,5 +567,6 @@ const TL = (() => {
 
   document.addEventListener('DOMContentLoaded', wire);
 
-  return { api, ApiError, $, setText, showError, clearError, fmt, sig, num, outcomeText, on, refreshRig, watchJob, liveJob, estop };
+  return { api, ApiError, $, setText, showError, clearError, fmt, sig, num, outcomeText, on, refreshRig, watchJob, liveJob, estop,
+    thrust, remember, memory };
 })();

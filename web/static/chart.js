@@ -7,6 +7,7 @@
 //   c.addSeries('live', { capacity: 500 });        // a ring buffer for live data: c.push('live', t, y)
 //   c.setData('speed', xs, ys);
 //   c.setBand('ci', xs, lo, hi);                   // a shaded band between two curves
+//   c.setLabels({ yLabel: 'thrust (kgf)' });       // new labels; c.mapY('live', f) rescales
 //
 // Rendering is coalesced to one per animation frame and reuses the SVG elements (paths,
 // ticks, circles), so live telemetry at 50 Hz does not rebuild the DOM. After each render
@@ -209,6 +210,32 @@ const TLChart = (() => {
     }
 
     has(name) { return this.series.has(name); }
+
+    /** Changes the title and axis labels (a unit chosen anew). */
+    setLabels({ title, xLabel, yLabel } = {}) {
+      if (title !== undefined && this.titleEl) { this.opts.title = title; this.titleEl.textContent = title; }
+      if (xLabel !== undefined) { this.opts.xLabel = xLabel; this.xLabelEl.textContent = xLabel; }
+      if (yLabel !== undefined) { this.opts.yLabel = yLabel; this.yLabelEl.textContent = yLabel; }
+      this.schedule();
+      return this;
+    }
+
+    /** Maps every y value of a series in place (live data shown in another unit). */
+    mapY(name, fn) {
+      const s = this.series.get(name);
+      if (!s) return this;
+      const d = s.data;
+      if (d instanceof RingBuffer) {
+        for (let i = 0; i < d.length; i++) {
+          const j = (d.start + i) % d.capacity;
+          d.ys[j] = fn(d.ys[j]);
+        }
+      } else {
+        d.ys = d.ys.map(fn);
+      }
+      this.schedule();
+      return this;
+    }
 
     setHidden(name, hidden) {
       const s = this.series.get(name);

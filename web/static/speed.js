@@ -1,5 +1,7 @@
 // Speed-loop page: ADRC/PID step tests (POST /api/speed-tests), response plots, metrics,
-// overlay of earlier tests, and "send to altitude" (gains handed over in sessionStorage).
+// overlay of earlier tests (rebuilt from the server's runs after a reload; which ones are
+// overlaid, and the form, are remembered by the browser), the current identified motor,
+// and "send to altitude" (gains handed over in sessionStorage).
 'use strict';
 (() => {
   const { $, api, num, fmt } = TL;
@@ -21,6 +23,7 @@
   }
   $('controller-kind').addEventListener('change', showKind);
   showKind();
+  TL.remember('speed-form', 'speed');
 
   /** An optional number field: null when empty (the server then uses the rig's default). */
   function optNum(id) {
@@ -56,8 +59,8 @@
     if (d.step) {
       for (const id of ['from_rpm', 'to_rpm']) {
         const el = $(id);
-        // Only a field the user has not changed follows the mounted bench.
-        if (el.dataset.touched !== 'yes') el.value = String(d.step[id]);
+        // Only a field the user has not changed (now or before a reload) follows the bench.
+        if (el.dataset.touched !== 'yes' && el.dataset.restored !== 'yes') el.value = String(d.step[id]);
         el.max = String(Math.floor(d.max_rpm || 1e6));
       }
     }
@@ -148,7 +151,11 @@
       box.checked = h === current || h.shown;
       box.disabled = h === current;
       box.setAttribute('aria-label', `overlay test ${h.n}`);
-      box.addEventListener('change', () => { h.shown = box.checked; drawSpeed(); });
+      box.addEventListener('change', () => {
+        h.shown = box.checked;
+        TL.memory.set('speed_overlays', history.filter((x) => x.shown && x.id).map((x) => x.id));
+        drawSpeed();
+      });
       td.appendChild(box);
       const m = h.result.metrics || {};
       const step = h.request.step;
@@ -205,8 +212,12 @@
         pid: r.gains || {},
         step: r.step || {},
       };
-      const test = { n: history.length + 1, request, result: r, shown: false };
-      history.push(test);
+      const runId = r.run_id || id;
+      let test = history.find((h) => h.id === runId);
+      if (!test) {
+        test = { id: runId, n: (history.length ? history[history.length - 1].n : 0) + 1, request, result: r, shown: false };
+        history.push(test);
+      }
       TL.setText('speed-status', `test #${test.n} ${TL.outcomeText(r.outcome) || 'done'}`);
       showResult(test);
     } catch (err) {
@@ -228,7 +239,69 @@
     }
   });
 
-  TL.liveJob('speed_test').then((id) => { if (id) follow(id, null); });
+  /**
+   * The earlier tests, from the server (every test is a stored run): the newest
+   * HISTORY_MAX, numbered in the order of all of them, those remembered as overlaid shown,
+   * the newest as the current one.
+   */
+  const HISTORY_MAX = 12;
+  async function loadHistory() {
+    let runs;
+    try {
+      runs = ((await api('GET', '/api/runs')) || []).filter((r) => r.kind === 'speed_test')
+        .sort((a, b) => String(a.created).localeCompare(String(b.created)) || String(a.id).localeCompare(String(b.id)));
+    } catch (e) {
+      TL.showError(e, 'speed-status');
+      return;
+    }
+    const overlaid = new Set(TL.memory.get('speed_overlays', []));
+    const first = Math.max(0, runs.length - HISTORY_MAX);
+    const loaded = [];
+    for (let i = first; i < runs.length; i++) {
+      try {
+        const job = await api('GET', `/api/speed-tests/${encodeURIComponent(runs[i].id)}`);
+        const r = job.result;
+        if (!r || !Array.isArray(r.t_s)) continue;
+        const request = { controller: (r.gains && r.gains.controller) || 'adrc', step: r.step || {} };
+        loaded.push({ id: runs[i].id, n: i + 1, request, result: r, shown: overlaid.has(runs[i].id) });
+      } catch (_) {
+        // A test that cannot be read is left out.
+      }
+    }
+    // A test followed meanwhile (started before the reload) is already there.
+    const known = new Set(history.map((h) => h.id));
+    history.unshift(...loaded.filter((h) => !known.has(h.id)));
+    history.sort((a, b) => a.n - b.n);
+    if (!current && history.length) {
+      const last = history[history.length - 1];
+      TL.setText('speed-status', `showing test #${last.n}, the newest stored (${runs.length} in all)`);
+      showResult(last);
+    } else {
+      renderHistory();
+      drawSpeed();
+    }
+  }
+
+  /** The current identified parameters (kept across restarts) for the mounted propeller. */
+  async function showParams() {
+    let file;
+    let rig;
+    try {
+      [file, rig] = await Promise.all([api('GET', '/api/params/latest'), api('GET', '/api/rig')]);
+    } catch (e) {
+      TL.setText('speed-params', e.status === 404 ? 'No identified parameters yet: the rig preset\'s motor is used.' : e.message);
+      return;
+    }
+    const p = (file.propellers || {})[rig.prop];
+    const m = p && p.motor;
+    const v = (e) => (e && typeof e.value === 'number' ? TL.sig(e.value) : '–');
+    TL.setText('speed-params', !p ? `Identified parameters ${file.id} hold no ${rig.prop}: the rig preset's motor is used.`
+      : `Identified parameters ${file.id} (${new Date(file.created).toLocaleString()}), ${rig.prop}: `
+        + `K_t = ${v(m && m.k_t_nm_per_a)} N·m/A, R_a = ${v(m && m.r_a_ohm)} Ω, J = ${v(m && m.j_kg_m2)} kg·m²`);
+  }
+  showParams();
+
+  TL.liveJob('speed_test').then((id) => { if (id) follow(id, null); }).finally(loadHistory);
 
   $('send-to-altitude').addEventListener('click', () => {
     let gains;

@@ -1,10 +1,16 @@
-// Sweep page: plan editor, start/cancel, progress, live thrust-vs-duty plot, results table.
+// Sweep page: plan editor (remembered by the browser), start/cancel, progress, live
+// thrust-vs-duty plot, the steps with their power and efficiency, and thrust, power and
+// efficiency against speed or command (performance.js, from the run's analysis).
 'use strict';
 (() => {
-  const { $, api, num, fmt } = TL;
+  const { $, api, num, fmt, thrust } = TL;
   const chart = new TLChart.Chart('sweep-chart', { title: 'Thrust against duty', xLabel: 'duty (%)',
-    yLabel: 'thrust (N)', yZero: true, xRange: [0, 100], empty: 'start a sweep to see thrust against duty' });
+    yLabel: thrust.label(), yZero: true, xRange: [0, 100], empty: 'start a sweep to see thrust against duty' });
+  const plots = new TLPerf.Plots('sweep-performance', 'sweep-perf');
   let job = null;
+  /** What the chart shows, SI: live samples [duty %, N] and the finished steps. */
+  let live = [];
+  let shown = null;
 
   function plan() {
     return {
@@ -35,11 +41,13 @@
     }
   }
   $('sweep-form').addEventListener('input', summarize);
+  TL.remember('sweep-form', 'sweep');
   summarize();
 
   TL.on('telemetry', (t) => {
     if (job && typeof t.duty === 'number' && typeof t.thrust_n === 'number') {
-      chart.push('live', t.duty * 100, t.thrust_n);
+      live.push([t.duty * 100, t.thrust_n]);
+      chart.push('live', t.duty * 100, thrust.of(t.thrust_n));
     }
   });
 
@@ -48,26 +56,42 @@
     $('sweep-status').textContent = `sweep ${j.id}: ${j.status}${typeof j.progress === 'number' ? ` (${fmt(j.progress * 100, 0)} %)` : ''}${j.message ? ' – ' + j.message : ''}`;
   }
 
-  function showResult(result) {
-    const steps = (result && result.steps) || [];
+  /** Draws the finished steps (SI) in the chosen thrust unit. */
+  function drawSteps(steps) {
     const duty = steps.map((s) => s.duty * 100);
     chart.removeSeries('live');
-    chart.setBand('±1σ', duty, steps.map((s) => s.thrust_n - (s.thrust_std_n || 0)),
-      steps.map((s) => s.thrust_n + (s.thrust_std_n || 0)), { color: '#0b63c5' });
+    chart.setLabels({ yLabel: thrust.label() });
+    chart.setBand('±1σ', duty, steps.map((s) => thrust.of(s.thrust_n - (s.thrust_std_n || 0))),
+      steps.map((s) => thrust.of(s.thrust_n + (s.thrust_std_n || 0))), { color: '#0b63c5' });
     chart.addSeries('mean thrust', { kind: 'both', color: '#0b63c5' });
-    chart.setData('mean thrust', duty, steps.map((s) => s.thrust_n));
-    const body = $('sweep-results').tBodies[0];
-    body.replaceChildren();
-    for (const s of steps) {
-      const tr = document.createElement('tr');
-      for (const v of [fmt(s.duty * 100, 1), fmt(s.thrust_n, 3), fmt(s.thrust_std_n, 3), fmt(s.speed_rpm, 0),
-        fmt(s.torque_nm, 4), fmt(s.current_a, 2), fmt(s.voltage_v, 2)]) {
-        const td = document.createElement('td');
-        td.textContent = v;
-        tr.appendChild(td);
-      }
-      body.appendChild(tr);
+    chart.setData('mean thrust', duty, steps.map((s) => thrust.of(s.thrust_n)));
+  }
+
+  /** The step table and the performance plots: the run's analysis, else its steps alone. */
+  async function showPerformance(result) {
+    const steps = (result && result.steps) || [];
+    let rows = TLPerf.fromSteps(steps);
+    let a = null;
+    TL.setText('steps-note', 'Reading the run files for power and efficiency…');
+    if (result && result.run_id && steps.length) {
+      const got = await TLPerf.analysis(result.run_id);
+      a = got.a;
+      if (a) rows = TLPerf.fromAnalysis(a, steps);
+      TL.setText('steps-note', a
+        ? 'Power and efficiency with RCbenchmark\'s meanings, from the sweep\'s run files (hover a header for its definition).'
+        : `No power or efficiency: ${got.why}`);
+    } else {
+      TL.setText('steps-note', steps.length ? '' : 'The sweep recorded no step.');
     }
+    shown = { steps, rows, a };
+    TLPerf.fillTable($('sweep-results'), rows);
+    plots.show(rows, a);
+  }
+
+  function showResult(result) {
+    const steps = (result && result.steps) || [];
+    drawSteps(steps);
+    showPerformance(result);
     const link = $('sweep-run-link');
     link.replaceChildren();
     if (result && result.run_id) {
@@ -77,6 +101,16 @@
       link.append(`Outcome: ${TL.outcomeText(result.outcome) || 'done'}. Saved as `, a, '.');
     }
   }
+
+  TL.on('units', () => {
+    chart.setLabels({ yLabel: thrust.label() });
+    if (shown) {
+      drawSteps(shown.steps);
+      TLPerf.fillTable($('sweep-results'), shown.rows);
+    } else if (chart.has('live')) {
+      chart.setData('live', live.map((p) => p[0]), live.map((p) => thrust.of(p[1])));
+    }
+  });
 
   $('sweep-form').addEventListener('submit', async (e) => {
     e.preventDefault();
@@ -101,6 +135,8 @@
   /** Follows sweep `id` to its end: progress, live samples, then the step table. */
   async function follow(id) {
     chart.clear();
+    live = [];
+    shown = null;
     chart.addSeries('live', { kind: 'points', color: '#9aa9b8', radius: 2, label: 'live samples' });
     $('sweep-results').tBodies[0].replaceChildren();
     $('sweep-run-link').replaceChildren();

@@ -41,9 +41,10 @@ use crate::params::PropellerParams;
 use crate::propeller::Propeller;
 use crate::units::{G0, rad_s_to_rpm};
 
-/// A file format to export to.
+/// A file format to export to. Serialised as its [`Target::name`], the word the command
+/// line and the API take.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
+#[serde(rename_all = "lowercase")]
 pub enum Target {
     /// PX4, as QGroundControl loads a parameter file.
     Px4,
@@ -771,6 +772,14 @@ pub(crate) fn xml_comment_text(s: &str) -> String {
 mod tests {
     use super::*;
     use crate::dataset::{Metadata, Point};
+
+    #[test]
+    fn a_target_serialises_as_the_name_the_command_line_takes() {
+        for t in Target::ALL {
+            let v = serde_json::to_value(t).expect("a target serialises");
+            assert_eq!(v, serde_json::json!(t.name()));
+        }
+    }
 
     /// A run of the 15×8 preset: thrust T(u) = 40 N·(0.3u + 0.7u²) at duties 0.2…0.9, the
     /// speed from the propeller, battery 22 V.

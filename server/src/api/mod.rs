@@ -1,10 +1,14 @@
 //! The HTTP API (`/api/...`), the pages and the static assets, as one axum router.
 
+pub mod analysis;
+pub mod exports;
 pub mod identify;
+pub mod limits;
 pub mod pages;
 pub mod rig;
 pub mod rig_jobs;
 pub mod runs;
+pub mod scenarios;
 pub mod simulations;
 pub mod stream;
 
@@ -31,6 +35,7 @@ pub fn app(state: AppState) -> Router {
         .route("/rig/duty", post(rig::duty))
         .route("/rig/mount", post(rig::mount))
         .route("/rig/heartbeat", post(rig::heartbeat))
+        .route("/rig/limits", get(limits::get).post(limits::set))
         .route("/stream", get(stream::stream))
         .route("/jobs", get(rig_jobs::active))
         .route("/sweeps", post(rig_jobs::create_sweep))
@@ -44,6 +49,7 @@ pub fn app(state: AppState) -> Router {
             "/speed-tests/{id}",
             get(rig_jobs::get_speed_test).delete(rig_jobs::cancel_speed_test),
         )
+        .route("/scenarios", get(scenarios::list))
         .route("/simulations", post(simulations::create))
         .route(
             "/simulations/{id}",
@@ -54,9 +60,12 @@ pub fn app(state: AppState) -> Router {
         // `{*name}`: the rig files of a sweep are in a folder (`rig/raw.csv`).
         .route("/runs/{id}/files/{*name}", get(runs::file))
         .route("/runs/{id}/report", get(runs::report))
+        .route("/runs/{id}/analysis", get(analysis::get))
         .route("/identify", post(identify::identify))
         .route("/params/latest", get(identify::latest))
         .route("/params/{id}", get(identify::params))
+        .route("/params/{id}/export", get(exports::download))
+        .route("/params/{id}/exports", get(exports::list))
         .fallback(api_not_found);
     Router::new()
         .route("/", get(pages::index))

@@ -292,8 +292,8 @@ fn rig_run_meta(
     use stand_driver::runfile::{EscMeta, MotorMeta, PropellerMeta, RunMeta};
     let propeller = PropellerMeta::preset(prop)?;
     let motor = MotorMeta::named(stand_driver::sim::bench::preset_motor(prop)?);
-    let info = st.info();
-    let stand = st.rig.status().stand;
+    let rig = st.rig.status();
+    let stand = rig.stand;
     Some(RunMeta {
         software_version: st.version.to_owned(),
         rig: stand.label.clone(),
@@ -305,7 +305,8 @@ fn rig_run_meta(
             rig_board: stand.board.clone(),
         },
         seed: None,
-        ..RunMeta::starting(propeller, motor, plan.clone(), info.limits)
+        // The limits in force: the bench's, or tighter ones set on the Rig page.
+        ..RunMeta::starting(propeller, motor, plan.clone(), rig.limits)
     })
 }
 

@@ -39,7 +39,7 @@ pub use clock::{Clock, TokioClock, WallClock};
 
 use crate::command::Duty;
 use crate::program::Program;
-use crate::safety::{Cutoff, Limits};
+use crate::safety::{Cutoff, LimitError, Limits};
 use crate::stand::{Sample, Stand, StandInfo};
 
 /// Idle cycle (and telemetry) period: 50 Hz.
@@ -128,6 +128,8 @@ pub struct RigStatus {
     pub stand: StandInfo,
     /// The limits in force.
     pub limits: Limits,
+    /// The bench's own limits (its preset): the loosest [`RigHandle::set_limits`] accepts.
+    pub bench_limits: Limits,
 }
 
 /// Why the runtime refused a command.
@@ -156,6 +158,17 @@ pub enum Refusal {
     Gone,
 }
 
+/// Why [`RigHandle::set_limits`] did not change the limits.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SetLimitsError {
+    /// The rig refused now (another session controls it, a job runs, the motor turns).
+    #[error(transparent)]
+    Refused(#[from] Refusal),
+    /// A value is not allowed on this bench (it would loosen a limit, or is not a number).
+    #[error(transparent)]
+    Invalid(#[from] LimitError),
+}
+
 type Reply = oneshot::Sender<Result<(), Refusal>>;
 
 /// A request to the owner.
@@ -168,6 +181,7 @@ enum Command {
     SetDuty(String, Duty, Reply),
     Start(String, String, Box<dyn Program>, Reply),
     Mount(String, Box<dyn Stand>, Limits, Reply),
+    SetLimits(String, Limits, oneshot::Sender<Result<(), SetLimitsError>>),
     Cancel(String, String, oneshot::Sender<bool>),
     Renew(String),
     Shutdown(oneshot::Sender<()>),
@@ -276,6 +290,21 @@ impl RigHandle {
     ) -> Result<(), Refusal> {
         let s = session.to_owned();
         self.ask(|r| Command::Mount(s, stand, limits, r)).await
+    }
+
+    /// Replaces the limits in force with `limits`, for `session` (the controlling session,
+    /// or anyone while nobody controls the rig), with the motor at rest and no program
+    /// running. Each value must be finite, above zero and at least as tight as the bench's
+    /// own ([`Limits::within`]): limits can be tightened, never loosened. The next program
+    /// runs under them (its run file records them); mounting another bench resets them to
+    /// its own.
+    pub async fn set_limits(&self, session: &str, limits: Limits) -> Result<(), SetLimitsError> {
+        let (reply, rx) = oneshot::channel();
+        self.tx
+            .send(Command::SetLimits(session.to_owned(), limits, reply))
+            .await
+            .map_err(|_| Refusal::Gone)?;
+        rx.await.map_err(|_| Refusal::Gone)?
     }
 
     /// Starts `program` as job `job`; needs the rig armed by `session` and idle.

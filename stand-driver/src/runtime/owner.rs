@@ -17,7 +17,7 @@ use super::{
 use crate::command::{Duty, SlewLimit};
 use crate::program::{Program, Step, effective_slew};
 use crate::runfile::Outcome;
-use crate::safety::{CutoffReason, SafetyMonitor};
+use crate::safety::{CutoffReason, Limits, SafetyMonitor};
 use crate::stand::{Sample, Stand};
 
 /// Failed exchanges in a row that make a lost link (one lost reply is retried).
@@ -42,6 +42,8 @@ pub(super) struct Owner<C: Clock> {
     rx: mpsc::Receiver<Command>,
     stand: Box<dyn Stand>,
     monitor: SafetyMonitor,
+    /// The bench's own limits: the loosest the monitor may be given.
+    bench_limits: Limits,
     lease: Lease,
     /// The manual demand (no program running).
     manual: Duty,
@@ -80,12 +82,14 @@ impl<C: Clock> Owner<C> {
             link_ok: false,
             stand: stand.info(),
             limits: cfg.limits,
+            bench_limits: cfg.limits,
         });
         let owner = Self {
             clock,
             rx,
             stand,
             monitor,
+            bench_limits: cfg.limits,
             lease: Lease::new(cfg.lease),
             manual: Duty::ZERO,
             applied: Duty::ZERO,
@@ -308,6 +312,7 @@ impl<C: Clock> Owner<C> {
                     let _ = guarded(|| self.stand.stop()).await;
                     self.stand = stand;
                     self.monitor.set_limits(limits);
+                    self.bench_limits = limits;
                     self.sample = Sample::default();
                     self.link_ok = false;
                     self.link_failures = 0;
@@ -323,6 +328,20 @@ impl<C: Clock> Owner<C> {
                 }
                 self.publish_status();
                 reply(r, result);
+            }
+            Command::SetLimits(session, limits, r) => {
+                let result = self
+                    .control(&session)
+                    .and_then(|()| self.idle())
+                    .and_then(|()| self.at_rest())
+                    .map_err(super::SetLimitsError::from)
+                    .and_then(|()| Ok(limits.within(&self.bench_limits)?));
+                if result.is_ok() {
+                    self.lease.renew(&session, now);
+                    self.monitor.set_limits(limits);
+                }
+                self.publish_status();
+                let _ = r.send(result);
             }
             Command::Cancel(job, why, r) => {
                 let running = self.program.as_ref().is_some_and(|p| p.job == job);
@@ -548,6 +567,7 @@ impl<C: Clock> Owner<C> {
             link_ok: self.link_ok,
             stand: self.stand.info(),
             limits: *self.monitor.limits(),
+            bench_limits: self.bench_limits,
         };
         self.status.send_if_modified(|old| {
             if *old == st {
