@@ -36,7 +36,7 @@ impl ControllerKind {
 }
 
 /// Where the gains come from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Tuning {
     /// Derived from the nominal (identified) vehicle, inner loop 20× faster than the outer.

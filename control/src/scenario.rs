@@ -12,7 +12,7 @@ use crate::wind::{ConstantWind, DrydenSpec, Gust, GustShape, Wind, WindSpec};
 use identify::units::rad_s_to_rpm;
 
 /// Rates of the simulation.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(default)]
 pub struct Timing {
     /// Inner (speed) loop sample time, s.
@@ -37,7 +37,7 @@ impl Default for Timing {
 }
 
 /// A simulation scenario: reference, initial altitude, vehicle, wind, evaluation windows.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Scenario {
     /// Name.
     pub name: String,

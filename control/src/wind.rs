@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{ControlError, non_negative, positive};
 
 /// Time shape of a gust.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum GustShape {
     /// Full amplitude for the whole duration (the paper's "4 m/s gust for 20 s").
@@ -23,7 +23,7 @@ pub enum GustShape {
 }
 
 /// A gust: amplitude, start, duration, shape.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Gust {
     /// Peak vertical speed, m/s (positive upwards).
     pub amplitude_m_s: f64,
@@ -37,7 +37,7 @@ pub struct Gust {
 }
 
 /// A constant vertical wind from a start time on.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct ConstantWind {
     /// Vertical speed, m/s (positive upwards).
     pub speed_m_s: f64,
@@ -46,7 +46,7 @@ pub struct ConstantWind {
 }
 
 /// Dryden vertical turbulence `H(s) = σ √(2τ/π) (1 + √3 τ s)/(1 + τ s)²`, `τ = L_w / V`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct DrydenSpec {
     /// Standard deviation of the vertical gust speed σ_w, m/s.
     pub sigma_m_s: f64,
@@ -60,7 +60,7 @@ pub struct DrydenSpec {
 }
 
 /// Everything that makes up the vertical wind of a scenario.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct WindSpec {
     /// Gusts (any number).
     #[serde(default)]

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::units::air_density;
 
 /// Sweep direction of a steady-state point (for hysteresis).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Direction {
     /// Speed rising.
@@ -21,7 +21,7 @@ pub enum Direction {
 }
 
 /// One steady-state operating point.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Point {
     /// Shaft (mechanical) speed, rad/s.
     pub speed_rad_s: f64,
@@ -70,7 +70,7 @@ pub fn throttle_fraction(us: f64) -> f64 {
 }
 
 /// A sampled duty-step test: armature voltage in, current and speed out.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct TimeSeries {
     /// Sample times, s, equally spaced.
     pub t_s: Vec<f64>,
@@ -93,7 +93,7 @@ impl TimeSeries {
 }
 
 /// File format a dataset came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Format {
     /// A thrustlab run (summary CSV + `run.json`).
@@ -114,7 +114,7 @@ pub enum Format {
 }
 
 /// What is known about the set-up.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Metadata {
     /// Propeller name, e.g. `15x8`.
     pub propeller: Option<String>,
@@ -161,7 +161,7 @@ impl Metadata {
 }
 
 /// Steady-state points plus optional step tests of one propeller on one motor.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Dataset {
     /// Set-up.
     pub meta: Metadata,

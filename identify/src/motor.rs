@@ -23,7 +23,7 @@ use crate::units::kv_to_ke;
 const FRICTION_SMOOTHING_RAD_S: f64 = 1.0;
 
 /// Electrical and mechanical constants of one motor (with its rotor and propeller inertia).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct MotorParams {
     /// Armature (phase-equivalent) resistance R_a, Ω.
     pub r_a: f64,
@@ -44,7 +44,7 @@ pub struct MotorParams {
 }
 
 /// Instantaneous state of a motor.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct MotorState {
     /// Armature current, A.
     pub current: f64,

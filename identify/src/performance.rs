@@ -31,7 +31,7 @@ pub fn mechanical_power(torque_nm: f64, speed_rad_s: f64) -> f64 {
 
 /// The three efficiencies of one operating point; `None` where the power they divide by
 /// is unknown or below [`MIN_POWER_W`].
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Efficiencies {
     /// Motor (and ESC) efficiency `P_m / P_e`, fraction.
     pub motor: Option<f64>,
@@ -61,7 +61,7 @@ impl Efficiencies {
 }
 
 /// Thrust, power and efficiency of one steady-state point, for plots and tables.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Performance {
     /// Step index.
     pub step: usize,

@@ -40,7 +40,7 @@ use crate::propeller::Propeller;
 use crate::units::{per_rad_s2_to_per_rpm2, rad_s_to_rpm};
 
 /// An estimate with its unit.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Quantity {
     /// Best estimate.
     pub value: f64,
@@ -64,7 +64,7 @@ impl Quantity {
 }
 
 /// Propeller constants of one dataset.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct PropellerSection {
     /// `C_th`, N/(r/min)².
     pub c_th: Quantity,
@@ -81,7 +81,7 @@ pub struct PropellerSection {
 }
 
 /// Goodness of fit.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct FitSection {
     /// R² of the thrust fit (uncentred, see `r2_kind`).
     pub r2: f64,
@@ -94,7 +94,7 @@ pub struct FitSection {
 }
 
 /// Residual diagnostics.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct DiagnosticsSection {
     /// Thrust fit.
     pub thrust: Diagnostics,
@@ -103,7 +103,7 @@ pub struct DiagnosticsSection {
 }
 
 /// Everything identified from one dataset.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct PropellerReport {
     /// Display name.
     pub name: String,
@@ -141,7 +141,7 @@ pub struct PropellerReport {
 }
 
 /// A dataset without thrust (e.g. a dynamometer grid): motor constants only.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct MotorReport {
     /// Display name.
     pub name: String,
@@ -158,7 +158,7 @@ pub struct MotorReport {
 }
 
 /// The full report.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Report {
     /// One entry per dataset with thrust.
     pub propellers: Vec<PropellerReport>,

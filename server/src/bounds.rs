@@ -173,6 +173,9 @@ mod tests {
         assert_eq!(v["maximum"], 5000.0);
         let c = Bound::count(1, 200);
         assert!(c.check("plan.count", 2.5).is_err());
-        assert_eq!(serde_json::to_value(c.schema("n")).expect("json")["type"], "integer");
+        assert_eq!(
+            serde_json::to_value(c.schema("n")).expect("json")["type"],
+            "integer"
+        );
     }
 }

@@ -74,9 +74,8 @@ fn finish_json(doc: &mut serde_json::Value) {
                     .as_str()
                     .and_then(|r| r.rsplit('/').next())
                     .map(|name| &schemas[name]);
-                let optional = target.is_some_and(|t| {
-                    t["required"].as_array().is_none_or(|r| r.is_empty())
-                });
+                let optional =
+                    target.is_some_and(|t| t["required"].as_array().is_none_or(|r| r.is_empty()));
                 body["required"] = Value::Bool(!optional);
             }
             let Some(responses) = op.get_mut("responses").and_then(Value::as_object_mut) else {
@@ -156,9 +155,21 @@ fn build() -> utoipa::openapi::OpenApi {
                 "A Host or Origin that is not this server's (`forbidden_host`, `forbidden_origin`)",
             );
             if op.request_body.is_some() {
-                add(op, "408", "The body did not arrive in time (`request_timeout`)");
-                add(op, "413", "The body is larger than 64 KiB (`payload_too_large`)");
-                add(op, "415", "The body is not `application/json` (`unsupported_media_type`)");
+                add(
+                    op,
+                    "408",
+                    "The body did not arrive in time (`request_timeout`)",
+                );
+                add(
+                    op,
+                    "413",
+                    "The body is larger than 64 KiB (`payload_too_large`)",
+                );
+                add(
+                    op,
+                    "415",
+                    "The body is not `application/json` (`unsupported_media_type`)",
+                );
             }
         }
     }

@@ -145,7 +145,11 @@ impl Sessions {
         let now = g.clock;
         g.ids.insert(Key(id.to_owned()), now);
         if g.ids.len() > MAX_SESSIONS
-            && let Some(oldest) = g.ids.iter().min_by_key(|(_, t)| **t).map(|(k, _)| k.clone())
+            && let Some(oldest) = g
+                .ids
+                .iter()
+                .min_by_key(|(_, t)| **t)
+                .map(|(k, _)| k.clone())
         {
             g.ids.remove(&oldest);
         }

@@ -246,7 +246,9 @@ mod tests {
         let _a = TcpStream::connect(addr).await.expect("connect");
         let _b = TcpStream::connect(addr).await.expect("connect");
         let t0 = Instant::now();
-        let mut c = TcpStream::connect(addr).await.expect("connect (listen queue)");
+        let mut c = TcpStream::connect(addr)
+            .await
+            .expect("connect (listen queue)");
         c.write_all(b"GET / HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
             .await
             .expect("write");

@@ -554,9 +554,10 @@ mod tests {
             field(r#"{"scenario":"flight-test","monte_carlo":{"runs":2000}}"#),
             ("monte_carlo.runs".into(), false)
         );
-        let ok: SimulationRequest =
-            serde_json::from_str(r#"{"scenario":"flight-test","controller":"adrc","monte_carlo":{"runs":2000}}"#)
-                .expect("parses");
+        let ok: SimulationRequest = serde_json::from_str(
+            r#"{"scenario":"flight-test","controller":"adrc","monte_carlo":{"runs":2000}}"#,
+        )
+        .expect("parses");
         assert!(ok.validate().is_ok(), "1e6 s is the budget");
         assert!(
             serde_json::from_str::<SimulationRequest>(r#"{"scenario":"case3"}"#).is_err(),

@@ -318,7 +318,11 @@ impl SpeedTestRequest {
         PRE.check_opt("step.pre_s", r.pre_s)?;
         RATE.check_opt("rate_hz", self.rate_hz)?;
         let s = self.step_or(default_step);
-        let bench = Bound::closed(0.0, max_rpm.round(), "r/min (this bench's speed-test range)");
+        let bench = Bound::closed(
+            0.0,
+            max_rpm.round(),
+            "r/min (this bench's speed-test range)",
+        );
         for (name, v) in [("step.from_rpm", s.from_rpm), ("step.to_rpm", s.to_rpm)] {
             bench
                 .check(name, v)
@@ -507,11 +511,7 @@ mod tests {
     #[test]
     fn requests_are_bounded_and_name_the_field() {
         let step = StepSpec::default_for(10_500.0);
-        let err = |r: SpeedTestRequest| {
-            r.validate(9450.0, &step)
-                .expect_err("refused")
-                .message
-        };
+        let err = |r: SpeedTestRequest| r.validate(9450.0, &step).expect_err("refused").message;
         assert!(SpeedTestRequest::default().validate(9450.0, &step).is_ok());
         let long = SpeedTestRequest {
             step: StepRequest {

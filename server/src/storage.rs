@@ -243,7 +243,8 @@ impl Storage {
 
     /// Whether run `id` has a folder with a `run.json` (readable or not).
     pub fn run_exists(&self, id: &str) -> bool {
-        self.run_dir(id).is_some_and(|d| d.join("run.json").exists())
+        self.run_dir(id)
+            .is_some_and(|d| d.join("run.json").exists())
     }
 
     /// Removes whatever run `id` has written (a deleted job's files), if anything.

@@ -7,8 +7,8 @@
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use stand_driver::program::StepResult;
 use stand_driver::runfile::{Outcome, RunMeta};
-use stand_driver::sweep::plan::{MAX_PHASE_S, MAX_RAMP_S, MAX_STEPS, MIN_MEASURE_S, Shape};
 pub use stand_driver::sweep::SweepPlan;
+use stand_driver::sweep::plan::{MAX_PHASE_S, MAX_RAMP_S, MAX_STEPS, MIN_MEASURE_S, Shape};
 use utoipa::openapi::schema::{
     AdditionalProperties, ArrayBuilder, ObjectBuilder, OneOfBuilder, SchemaType, Type,
 };
@@ -60,7 +60,9 @@ impl SweepRequest {
         {
             return Err(RequestError::bounds(
                 "prop",
-                format!("prop: `{p}` is not a propeller name (1 to {MAX_PROP_CHARS} characters, e.g. 15x8)"),
+                format!(
+                    "prop: `{p}` is not a propeller name (1 to {MAX_PROP_CHARS} characters, e.g. 15x8)"
+                ),
             ));
         }
         self.plan.check_bounds()
@@ -111,15 +113,17 @@ impl RequestPlan {
                 STEPS.check("plan.count", *count as f64)?;
             }
             Shape::List { values } => {
-                STEPS.check("plan.values", values.len() as f64).map_err(|_| {
-                    RequestError::bounds(
-                        "plan.values",
-                        format!(
-                            "plan.values must hold 1 to {MAX_STEPS} commands, got {}",
-                            values.len()
-                        ),
-                    )
-                })?;
+                STEPS
+                    .check("plan.values", values.len() as f64)
+                    .map_err(|_| {
+                        RequestError::bounds(
+                            "plan.values",
+                            format!(
+                                "plan.values must hold 1 to {MAX_STEPS} commands, got {}",
+                                values.len()
+                            ),
+                        )
+                    })?;
                 for (i, v) in values.iter().enumerate() {
                     COMMAND.check(&format!("plan.values[{i}]"), *v)?;
                 }
@@ -212,11 +216,7 @@ impl utoipa::PartialSchema for RequestPlan {
             .max_items(Some(MAX_STEPS))
             .description(Some("The commands, in order"))
             .build();
-        let list = plan_kind_schema(
-            "list",
-            false,
-            vec![("values", Object::default(), true)],
-        );
+        let list = plan_kind_schema("list", false, vec![("values", Object::default(), true)]);
         // The list's `values` is an array: put it in place of the placeholder.
         let list = {
             let mut o = list;

@@ -73,8 +73,10 @@ async fn job_sizes_are_bounded() {
     let (s, _, msg) = rejected(&app, "/api/sweeps", json!({"plan": {"count": 201}})).await;
     assert_eq!(s, StatusCode::BAD_REQUEST);
     assert!(msg.contains("plan.count"), "{msg}");
+    // Within the schema's command range (0..2000) but not a duty: valid alone, not with
+    // the plan's unit.
     let (s, _, msg) = rejected(&app, "/api/sweeps", json!({"plan": {"to": 1.2}})).await;
-    assert_eq!(s, StatusCode::BAD_REQUEST);
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY);
     assert!(msg.contains("plan.to"), "{msg}");
     let (s, _, msg) = rejected(
         &app,
@@ -82,7 +84,8 @@ async fn job_sizes_are_bounded() {
         json!({"step": {"hold_s": 29.5, "pre_s": 1.0}}),
     )
     .await;
-    assert_eq!(s, StatusCode::BAD_REQUEST);
+    // Each within its bounds, together over the 30 s a step may take.
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY);
     assert!(msg.contains("step.hold_s"), "{msg}");
     let (s, _, msg) = rejected(&app, "/api/speed-tests", json!({"step": {"to_rpm": 1e6}})).await;
     assert_eq!(s, StatusCode::BAD_REQUEST);

@@ -280,7 +280,7 @@ async fn sweep_runs_files_identify_and_params() {
         Some(json!({"runs": [id, "nope"]})),
     )
     .await;
-    assert_eq!(s, StatusCode::BAD_REQUEST);
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY);
     assert!(
         v["error"]["message"].as_str().unwrap().contains("runs[1]"),
         "{v}"
@@ -299,10 +299,11 @@ async fn cancelling_a_sweep_stops_the_motor_and_keeps_the_measured_steps() {
         json!({"plan": {"from": 0.3, "to": 0.6, "count": 20, "settle_s": 0.2, "measure_s": 0.1}});
     let id = start_job(&app, "/api/sweeps", plan).await;
     tokio::time::sleep(Duration::from_millis(1000)).await;
+    // Anyone may stop the motor: cancel is not reserved to the controlling session.
     let (s, _) = call(
         &app,
-        "DELETE",
-        &format!("/api/sweeps/{id}"),
+        "POST",
+        &format!("/api/sweeps/{id}/cancel"),
         Some(BOB),
         None,
     )
@@ -385,10 +386,13 @@ async fn simulation_of_both_controllers_with_a_small_monte_carlo() {
     assert!((z.last().unwrap().as_f64().unwrap() - 500.0).abs() < 1.0);
     let mc = &r["monte_carlo"];
     assert_eq!(mc["runs"], 4);
-    let f = mc["converged_fraction"].as_f64().unwrap();
-    assert!((0.0..=1.0).contains(&f));
-    assert!(mc["envelope"]["p50_m"].as_array().unwrap().len() > 10);
-    assert!(mc["controllers"]["pid"]["percentiles"]["rms_error_m"]["p50"].is_number());
+    for c in ["adrc", "pid"] {
+        let m = &mc["controllers"][c];
+        let f = m["converged_fraction"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&f), "{c}: {m}");
+        assert!(m["envelope"]["p50_m"].as_array().unwrap().len() > 10, "{c}");
+        assert!(m["percentiles"]["rms_error_m"]["p50"].is_number(), "{c}");
+    }
     let (_, runs) = call(&app, "GET", "/api/runs", None, None).await;
     assert_eq!(runs[0]["kind"], "simulation");
 }

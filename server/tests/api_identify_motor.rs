@@ -254,13 +254,27 @@ async fn an_unslewed_browser_sweep_gives_j_and_the_speed_test_runs_on_the_identi
 
 /// A sweep run record with `steps` (`F = c_th n²`, `Q = c_q n²`), stored without rig files.
 fn store_sweep(st: &thrustlab::AppState, id: &str, prop: &str, c_th: f64) {
-    let steps: Vec<Value> = [2000.0, 3000.0, 4000.0, 5000.0f64]
+    use stand_driver::program::sweep::StepResult;
+    let steps: Vec<StepResult> = [2000.0, 3000.0, 4000.0, 5000.0f64]
         .iter()
-        .map(|n| {
-            json!({"duty": n / 10000.0, "thrust_n": c_th * n * n, "thrust_std_n": 0.01,
-            "speed_rpm": n, "torque_nm": 0.02 * c_th * n * n, "current_a": 5.0, "voltage_v": 22.2})
+        .map(|n| StepResult {
+            duty: n / 10000.0,
+            thrust_n: c_th * n * n,
+            thrust_std_n: 0.01,
+            speed_rpm: *n,
+            torque_nm: 0.02 * c_th * n * n,
+            current_a: 5.0,
+            voltage_v: 22.2,
         })
         .collect();
+    let report = thrustlab::sweep::SweepReport {
+        run_id: id.into(),
+        prop: prop.into(),
+        plan: stand_driver::sweep::SweepPlan::default(),
+        unslewed: false,
+        steps,
+        outcome: stand_driver::runfile::Outcome::Completed,
+    };
     let meta = thrustlab::storage::RunMeta {
         id: id.into(),
         kind: thrustlab::jobs::JobKind::Sweep,
@@ -271,7 +285,7 @@ fn store_sweep(st: &thrustlab::AppState, id: &str, prop: &str, c_th: f64) {
         files: vec![],
     };
     st.storage
-        .save_run(&meta, &json!({"steps": steps}), &[])
+        .save_run(&meta, &serde_json::to_value(&report).unwrap(), &[])
         .unwrap();
 }
 

@@ -76,7 +76,7 @@ async fn identified_parameters_survive_a_restart_and_a_sweep_has_a_report() {
     let root = dir.path().display().to_string();
     assert!(!html.contains(&root), "the data directory is not shown");
     let (s, _, body) = get_text(&app, &format!("/api/runs/{id}/report?mass_kg=2")).await;
-    assert_eq!(s, StatusCode::BAD_REQUEST, "{body}");
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
     let (s, _, _) = get_text(&app, "/api/runs/nope/report").await;
     assert_eq!(s, StatusCode::NOT_FOUND);
 

@@ -62,7 +62,15 @@ async fn a_sweep_writes_its_run_files_as_it_goes_and_lists_them() {
         std::fs::copy(rig.join(f), crashed_rig.join(f)).unwrap();
     }
 
-    delete_ok(&app, &format!("/api/sweeps/{id}")).await;
+    let (s, v) = call(
+        &app,
+        "POST",
+        &format!("/api/sweeps/{id}/cancel"),
+        Some(ALICE),
+        None,
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{v}");
     let job = wait_job(&app, "/api/sweeps", &id, Duration::from_secs(20)).await;
     assert_eq!(job["status"], "cancelled", "{job}");
     let steps = job["result"]["steps"].as_array().unwrap().len();

@@ -32,12 +32,13 @@ async fn cores_busy(span: Duration) -> f64 {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn deleting_a_big_monte_carlo_stops_it_within_seconds_and_frees_the_cpu() {
+async fn cancelling_a_big_monte_carlo_stops_it_within_seconds_and_frees_the_cpu() {
     let dir = tempfile::tempdir().unwrap();
     let app = thrustlab::app(state(dir.path()));
-    // 5000 runs × 2 controllers of case1: minutes of CPU on every core.
+    // 2000 runs (the most a study may have) × 2 controllers of case1: minutes of CPU on
+    // every core.
     let body = json!({"scenario": "case1", "controller": "both",
-        "monte_carlo": {"runs": 5000, "seed": 11}});
+        "monte_carlo": {"runs": 2000, "seed": 11}});
     let (s, v) = call(&app, "POST", "/api/simulations", None, Some(body)).await;
     assert_eq!(s, StatusCode::ACCEPTED, "{v}");
     let id = v["id"].as_str().unwrap().to_owned();
@@ -63,7 +64,7 @@ async fn deleting_a_big_monte_carlo_stops_it_within_seconds_and_frees_the_cpu() 
     assert_eq!(before["status"], "running", "{before}");
     let busy_running = cores_busy(Duration::from_millis(800)).await;
 
-    let (s, v) = call(&app, "DELETE", &url, None, None).await;
+    let (s, v) = call(&app, "POST", &format!("{url}/cancel"), None, None).await;
     assert_eq!(s, StatusCode::OK, "{v}");
     assert_eq!(v["cancelled"], true, "{v}");
     let asked = Instant::now();
@@ -96,4 +97,10 @@ async fn deleting_a_big_monte_carlo_stops_it_within_seconds_and_frees_the_cpu() 
             .all(|r| r["id"] != id.as_str()),
         "{runs}"
     );
+    // Deleted, it is gone.
+    let (s, v) = call(&app, "DELETE", &url, None, None).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    let (s, v) = call(&app, "GET", &url, None, None).await;
+    assert_eq!(s, StatusCode::NOT_FOUND, "{v}");
+    assert_eq!(v["error"]["code"], "not_found", "{v}");
 }

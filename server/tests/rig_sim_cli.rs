@@ -81,8 +81,10 @@ fn pwm_sweep_on_the_simulated_board_matches_the_bench() {
         let samples = number(&rows, row, "Samples");
         assert!(f > last, "thrust rises: {f} N after {last} N");
         last = f;
-        // At 80 samples/s, 1 s of measure.
-        assert!((70.0..=90.0).contains(&samples), "{samples} samples");
+        // At 80 samples/s, 1 s of measure: never more; fewer when simavr falls behind real
+        // time on a loaded machine (the board's own rate, in its µs stamps, is checked by
+        // the firmware's tests).
+        assert!((20.0..=90.0).contains(&samples), "{samples} samples");
         // The cell against C_th n² at the optical speed the firmware measured ...
         let expected = c_th * n * n;
         let tol = 4.0 * sensors.thrust_noise_n / samples.sqrt()

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{ControlError, non_negative, positive};
 
 /// The vehicle on its altitude axis (attitude level): mass, rotors, battery, drag.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct VehicleParams {
     /// Name of the preset or of the user's vehicle.
     pub name: String,

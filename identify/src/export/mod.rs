@@ -41,9 +41,10 @@ use crate::params::PropellerParams;
 use crate::propeller::Propeller;
 use crate::units::{G0, rad_s_to_rpm};
 
-/// A file format to export to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
+/// A file format to export to. Serialised as its [`Target::name`], the word the command
+/// line and the API take.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
 pub enum Target {
     /// PX4, as QGroundControl loads a parameter file.
     Px4,
@@ -119,7 +120,7 @@ impl std::str::FromStr for Target {
 }
 
 /// The vehicle the rotor is for: what the hover values need.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Vehicle {
     /// Take-off mass, kg.
     pub mass_kg: f64,
@@ -198,7 +199,7 @@ pub enum ExportError {
 }
 
 /// One number written to a file.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Value {
     /// Its name in the target, e.g. `THR_MDL_FAC`.
     pub key: String,
@@ -211,7 +212,7 @@ pub struct Value {
 }
 
 /// A number a target has but this export could not give, and why.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Missing {
     /// Its name in the target.
     pub key: String,
@@ -220,7 +221,7 @@ pub struct Missing {
 }
 
 /// An export: the file's text and what is in it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Export {
     /// The target.
     pub target: Target,
@@ -771,6 +772,14 @@ pub(crate) fn xml_comment_text(s: &str) -> String {
 mod tests {
     use super::*;
     use crate::dataset::{Metadata, Point};
+
+    #[test]
+    fn a_target_serialises_as_the_name_the_command_line_takes() {
+        for t in Target::ALL {
+            let v = serde_json::to_value(t).expect("a target serialises");
+            assert_eq!(v, serde_json::json!(t.name()));
+        }
+    }
 
     /// A run of the 15×8 preset: thrust T(u) = 40 N·(0.3u + 0.7u²) at duties 0.2…0.9, the
     /// speed from the propeller, battery 22 V.

@@ -9,7 +9,7 @@ use crate::dataset::{Dataset, Direction};
 use crate::stats::{f_sf, t_two_sided_p};
 
 /// The difference `first − second` of two independent estimates of the same constant.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Difference {
     /// Label of the first fit.
     pub first_label: String,
@@ -56,7 +56,7 @@ pub fn difference(
 
 /// Do several runs share one constant? Extra-sum-of-squares F test of one common `k`
 /// against one `k` per run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Agreement {
     /// Per-run estimates.
     pub per_group: Vec<Estimate>,
@@ -156,7 +156,7 @@ pub fn repeats(ds: &Dataset) -> Option<Result<Agreement, FitError>> {
 }
 
 /// A fitted constant against a reference value (e.g. APC PER3, UIUC, a manufacturer).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct ReferenceCheck {
     /// Name of the reference.
     pub reference: String,

@@ -69,7 +69,7 @@ impl MotorFitOptions {
 }
 
 /// The result of the dynamic (duty-step) fit.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct DynamicFit {
     /// Names of the fitted parameters, in the order of `estimates` and `correlation`.
     pub parameters: Vec<String>,
@@ -100,7 +100,7 @@ impl DynamicFit {
 }
 
 /// Identified motor constants.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct MotorFit {
     /// Armature resistance, Ω (steady state).
     pub r_a: Option<Estimate>,

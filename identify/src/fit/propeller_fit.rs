@@ -18,7 +18,7 @@ use crate::propeller::figure_of_merit;
 use crate::stats::t_quantile;
 
 /// Goodness of fit of one through-origin fit (units of the fitted quantity: N or N·m).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct GoodnessOfFit {
     /// Uncentred R² = 1 − RSS/Σy² (through-origin convention).
     pub r2: f64,
@@ -104,7 +104,7 @@ fn from_linear(lf: LinearFit, speeds: Vec<f64>, obs: Vec<f64>) -> OriginFit {
 }
 
 /// Dimensionless static coefficients (n in rev/s, D in m, ρ in kg/m³).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Dimensionless {
     /// Air density used, kg/m³.
     pub rho_kg_m3: f64,

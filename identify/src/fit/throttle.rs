@@ -26,7 +26,7 @@ use crate::dataset::Dataset;
 pub const STOPPED_RAD_S: f64 = 5.0;
 
 /// A fitted throttle curve.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct ThrottleCurve {
     /// The curve factor `f` (0 linear, 1 quadratic).
     pub factor: Estimate,

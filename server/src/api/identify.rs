@@ -227,7 +227,10 @@ fn load_groups(
                 .storage
                 .list_runs()
                 .map_err(|e| storage_error(state, e))?;
-            for m in runs.into_iter().filter(|m| m.kind == crate::jobs::JobKind::Sweep) {
+            for m in runs
+                .into_iter()
+                .filter(|m| m.kind == crate::jobs::JobKind::Sweep)
+            {
                 // Newest first: keep the first of each propeller.
                 if let Some(p) = m.prop.clone() {
                     latest.entry(p).or_insert(m.id);
@@ -284,7 +287,9 @@ fn load_groups(
 
 /// A stored result that is not its kind's (cannot happen: `from_json` parses by kind).
 fn unreachable_kind<T>(id: &str) -> Result<T, ApiError> {
-    Err(ApiError::internal(format!("run `{id}`: not a sweep's result")))
+    Err(ApiError::internal(format!(
+        "run `{id}`: not a sweep's result"
+    )))
 }
 
 fn estimate_rpm(f: &OriginFit) -> Estimate {
@@ -304,10 +309,13 @@ fn fit_group(prop: &str, g: &Group) -> Result<(PropellerReport, PropellerParams)
         .filter(|s| s.speed_rpm > MIN_SPEED_RPM)
         .collect();
     if pts.len() < 2 {
-        return Err(ApiError::unprocessable(Some("runs".into()), format!(
-            "runs: propeller {prop} has {} spinning steps; a fit needs at least 2",
-            pts.len()
-        )));
+        return Err(ApiError::unprocessable(
+            Some("runs".into()),
+            format!(
+                "runs: propeller {prop} has {} spinning steps; a fit needs at least 2",
+                pts.len()
+            ),
+        ));
     }
     let w: Vec<f64> = pts.iter().map(|s| rpm_to_rad_s(s.speed_rpm)).collect();
     let f: Vec<f64> = pts.iter().map(|s| s.thrust_n).collect();
@@ -590,7 +598,9 @@ pub async fn identify(
         let error = format!("the motor fit stopped unexpectedly: {e}");
         groups
             .values()
-            .map(|_| MotorReport::failed(MotorStatus::Failed, error.clone(), Vec::new(), Vec::new()))
+            .map(|_| {
+                MotorReport::failed(MotorStatus::Failed, error.clone(), Vec::new(), Vec::new())
+            })
             .collect()
     });
     let mut props = BTreeMap::new();
@@ -628,14 +638,11 @@ pub async fn identify(
         (status = 404, description = "Nothing identified yet", body = ErrorBody),
     ))]
 pub async fn latest(State(state): State<AppState>) -> Result<ApiJson<ParamFile>, ApiError> {
-    state
-        .current_params()
-        .map(ApiJson)
-        .ok_or_else(|| {
-            ApiError::not_found(
-                "no identified parameters yet: run a sweep, then identify (POST /api/identify)",
-            )
-        })
+    state.current_params().map(ApiJson).ok_or_else(|| {
+        ApiError::not_found(
+            "no identified parameters yet: run a sweep, then identify (POST /api/identify)",
+        )
+    })
 }
 
 /// The `{id}` of a parameter file's path.

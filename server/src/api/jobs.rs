@@ -87,7 +87,11 @@ pub fn job<R: Report>(state: &AppState, id: &str) -> Result<Job<R>, ApiError> {
         return Ok(v.typed());
     }
     let missing = || ApiError::not_found(format!("no {} with id `{id}`", R::KIND.as_str()));
-    match state.storage.load_run(id).map_err(|e| storage_error(state, e))? {
+    match state
+        .storage
+        .load_run(id)
+        .map_err(|e| storage_error(state, e))?
+    {
         Some((meta, result)) if meta.kind == R::KIND => {
             let result = JobResult::from_json(R::KIND, result).map_err(|e| unreadable(id, &e))?;
             Ok(Job {
@@ -105,12 +109,13 @@ pub fn job<R: Report>(state: &AppState, id: &str) -> Result<Job<R>, ApiError> {
 
 /// `POST …/{id}/cancel`: a queued job ends at once; a running rig job stops its motor and
 /// stores what it measured.
-pub async fn cancel(
-    state: &AppState,
-    id: &str,
-    kind: JobKind,
-) -> Result<CancelResponse, ApiError> {
-    let missing = || ApiError::not_found(format!("no {} with id `{id}` in this process", kind.as_str()));
+pub async fn cancel(state: &AppState, id: &str, kind: JobKind) -> Result<CancelResponse, ApiError> {
+    let missing = || {
+        ApiError::not_found(format!(
+            "no {} with id `{id}` in this process",
+            kind.as_str()
+        ))
+    };
     match state.jobs.get(id) {
         Some(v) if v.event.kind == kind => {
             let (cancelled, status) = state.jobs.request_cancel(id).ok_or_else(missing)?;
@@ -124,7 +129,11 @@ pub async fn cancel(
             })
         }
         // A stored run of an earlier process has ended.
-        _ => match state.storage.load_run(id).map_err(|e| storage_error(state, e))? {
+        _ => match state
+            .storage
+            .load_run(id)
+            .map_err(|e| storage_error(state, e))?
+        {
             Some((meta, _)) if meta.kind == kind => Ok(CancelResponse {
                 id: id.to_owned(),
                 cancelled: false,

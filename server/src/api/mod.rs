@@ -3,12 +3,16 @@
 //! is generated from the same handlers and types that serve the requests
 //! ([`crate::openapi`]).
 
+pub mod analysis;
+pub mod exports;
 pub mod identify;
 pub mod jobs;
+pub mod limits;
 pub mod pages;
 pub mod rig;
 pub mod rig_jobs;
 pub mod runs;
+pub mod scenarios;
 pub mod simulations;
 pub mod stream;
 
@@ -28,6 +32,7 @@ use crate::error::{ApiError, ApiJson};
 pub fn api_routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
         .routes(routes!(health))
+        .routes(routes!(openapi_json))
         .routes(routes!(rig::status))
         .routes(routes!(rig::arm))
         .routes(routes!(rig::disarm))
@@ -37,27 +42,34 @@ pub fn api_routes() -> OpenApiRouter<AppState> {
         .routes(routes!(rig::duty))
         .routes(routes!(rig::mount))
         .routes(routes!(rig::heartbeat))
+        .routes(routes!(limits::get, limits::set))
         .routes(routes!(jobs::active))
         .routes(routes!(rig_jobs::create_sweep))
         .routes(routes!(rig_jobs::get_sweep, rig_jobs::delete_sweep))
         .routes(routes!(rig_jobs::cancel_sweep))
         .routes(routes!(rig_jobs::create_speed_test))
         .routes(routes!(rig_jobs::speed_test_defaults))
-        .routes(routes!(rig_jobs::get_speed_test, rig_jobs::delete_speed_test))
+        .routes(routes!(
+            rig_jobs::get_speed_test,
+            rig_jobs::delete_speed_test
+        ))
         .routes(routes!(rig_jobs::cancel_speed_test))
+        .routes(routes!(scenarios::list))
         .routes(routes!(simulations::create))
         .routes(routes!(simulations::get, simulations::delete))
         .routes(routes!(simulations::cancel))
         .routes(routes!(runs::list))
         .routes(routes!(runs::get, runs::delete))
         .routes(routes!(runs::report))
+        .routes(routes!(analysis::get))
         .routes(routes!(identify::identify))
         .routes(routes!(identify::latest))
         .routes(routes!(identify::params))
-        // Described by hand in `crate::openapi` (a wildcard, a stream, the document).
+        .routes(routes!(exports::download))
+        .routes(routes!(exports::list))
+        // Described by hand in `crate::openapi` (a wildcard and a stream).
         .route("/runs/{id}/files/{*name}", get(runs::file))
         .route("/stream", get(stream::stream))
-        .route("/openapi.json", get(openapi_json))
 }
 
 /// The router of the whole server.
@@ -134,6 +146,9 @@ pub async fn health(State(state): State<AppState>) -> ApiJson<Health> {
     })
 }
 
-async fn openapi_json() -> impl IntoResponse {
+/// This description of the API (OpenAPI 3.1), generated from the handlers and their types.
+#[utoipa::path(get, path = "/openapi.json", operation_id = "openapi", tag = "server",
+    responses((status = 200, description = "The OpenAPI 3.1 document", body = Object)))]
+pub async fn openapi_json() -> impl IntoResponse {
     ApiJson(crate::openapi::document())
 }

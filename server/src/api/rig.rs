@@ -184,7 +184,6 @@ pub async fn disarm(
 #[utoipa::path(post, path = "/rig/estop", tag = "rig",
     responses(
         (status = 200, description = "Done", body = RigState),
-        
         (status = 503, description = "The link to the stand is down (`link_down`)", body = ErrorBody),
     ))]
 pub async fn estop(
@@ -252,9 +251,7 @@ pub async fn duty(
     let duty = Duty::new(req.duty)
         .ok()
         .filter(|_| (0.0..=1.0).contains(&req.duty))
-        .ok_or_else(|| {
-            ApiError::bad_request(format!("duty must be in 0..1, got {}", req.duty))
-        })?;
+        .ok_or_else(|| ApiError::bad_request(format!("duty must be in 0..1, got {}", req.duty)))?;
     state.rig.set_duty(&s.0, duty).await.map_err(refusal)?;
     Ok(ApiJson(rig_state(&state, &s.0)))
 }

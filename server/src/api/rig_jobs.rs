@@ -272,8 +272,8 @@ fn rig_run_meta(
     use stand_driver::runfile::{EscMeta, MotorMeta, PropellerMeta, RunMeta};
     let propeller = PropellerMeta::preset(prop)?;
     let motor = MotorMeta::named(stand_driver::sim::bench::preset_motor(prop)?);
-    let info = st.info();
-    let stand = st.rig.status().stand;
+    let rig = st.rig.status();
+    let stand = rig.stand;
     Some(RunMeta {
         software_version: st.version.to_owned(),
         rig: stand.label.clone(),
@@ -285,7 +285,8 @@ fn rig_run_meta(
             rig_board: stand.board.clone(),
         },
         seed: None,
-        ..RunMeta::starting(propeller, motor, plan.clone(), info.limits)
+        // The limits in force: the bench's, or tighter ones set on the Rig page.
+        ..RunMeta::starting(propeller, motor, plan.clone(), rig.limits)
     })
 }
 
@@ -402,7 +403,14 @@ pub async fn create_speed_test(
             "series.csv".to_owned(),
             stand_driver::program::speed_test::record_csv(&rec),
         )];
-        jobs::persist(&st, &ctl, meta, JobResult::SpeedTest(report), files, &message);
+        jobs::persist(
+            &st,
+            &ctl,
+            meta,
+            JobResult::SpeedTest(report),
+            files,
+            &message,
+        );
     });
     Ok(resp)
 }
@@ -495,7 +503,9 @@ pub async fn cancel_speed_test(
     State(state): State<AppState>,
     Path(JobPath { id }): Path<JobPath>,
 ) -> Result<ApiJson<CancelResponse>, ApiError> {
-    jobs::cancel(&state, &id, JobKind::SpeedTest).await.map(ApiJson)
+    jobs::cancel(&state, &id, JobKind::SpeedTest)
+        .await
+        .map(ApiJson)
 }
 
 /// Deletes a speed test: cancelled if live (the motor to zero), its run removed.
@@ -509,5 +519,7 @@ pub async fn delete_speed_test(
     State(state): State<AppState>,
     Path(JobPath { id }): Path<JobPath>,
 ) -> Result<ApiJson<Deleted>, ApiError> {
-    jobs::delete(&state, &id, JobKind::SpeedTest).await.map(ApiJson)
+    jobs::delete(&state, &id, JobKind::SpeedTest)
+        .await
+        .map(ApiJson)
 }

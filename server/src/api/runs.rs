@@ -146,10 +146,10 @@ pub const MASS: Bound = Bound::left_open(0.0, 10_000.0, "kg");
 /// Rotors of the vehicle.
 pub const ROTORS: Bound = Bound::count(1, 64);
 
-fn mass_schema() -> utoipa::openapi::Object {
+pub(crate) fn mass_schema() -> utoipa::openapi::Object {
     MASS.nullable_schema("Take-off mass, kg (with `rotors`: the report's hover point)")
 }
-fn rotors_schema() -> utoipa::openapi::Object {
+pub(crate) fn rotors_schema() -> utoipa::openapi::Object {
     ROTORS.nullable_schema("Number of rotors (with `mass_kg`)")
 }
 
@@ -169,20 +169,29 @@ pub struct ReportQuery {
 impl ReportQuery {
     /// The vehicle it names, if any; the error names the field.
     pub fn vehicle(&self) -> Result<Option<identify::export::Vehicle>, RequestError> {
-        MASS.check_opt("mass_kg", self.mass_kg)?;
-        ROTORS.check_opt("rotors", self.rotors.map(f64::from))?;
-        match (self.mass_kg, self.rotors) {
-            (Some(mass_kg), Some(rotors)) => Ok(Some(identify::export::Vehicle { mass_kg, rotors })),
-            (None, None) => Ok(None),
-            (Some(_), None) => Err(RequestError::combination(
-                "rotors",
-                "rotors: mass_kg and rotors go together: give both or neither",
-            )),
-            (None, Some(_)) => Err(RequestError::combination(
-                "mass_kg",
-                "mass_kg: mass_kg and rotors go together: give both or neither",
-            )),
-        }
+        vehicle(self.mass_kg, self.rotors)
+    }
+}
+
+/// The vehicle a query's `mass_kg` and `rotors` name (both or neither); the error names the
+/// field.
+pub fn vehicle(
+    mass_kg: Option<f64>,
+    rotors: Option<u32>,
+) -> Result<Option<identify::export::Vehicle>, RequestError> {
+    MASS.check_opt("mass_kg", mass_kg)?;
+    ROTORS.check_opt("rotors", rotors.map(f64::from))?;
+    match (mass_kg, rotors) {
+        (Some(mass_kg), Some(rotors)) => Ok(Some(identify::export::Vehicle { mass_kg, rotors })),
+        (None, None) => Ok(None),
+        (Some(_), None) => Err(RequestError::combination(
+            "rotors",
+            "rotors: mass_kg and rotors go together: give both or neither",
+        )),
+        (None, Some(_)) => Err(RequestError::combination(
+            "mass_kg",
+            "mass_kg: mass_kg and rotors go together: give both or neither",
+        )),
     }
 }
 
@@ -256,10 +265,16 @@ pub async fn delete(
     State(state): State<AppState>,
     Path(JobPath { id }): Path<JobPath>,
 ) -> Result<ApiJson<Deleted>, ApiError> {
-    if state.jobs.get(&id).is_some_and(|v| !v.event.status.is_final()) {
+    if state
+        .jobs
+        .get(&id)
+        .is_some_and(|v| !v.event.status.is_final())
+    {
         return Err(ApiError::conflict(
             "job_running",
-            format!("run `{id}` is still being made: cancel its job first (POST …/{id}/cancel) or DELETE the job"),
+            format!(
+                "run `{id}` is still being made: cancel its job first (POST …/{id}/cancel) or DELETE the job"
+            ),
         ));
     }
     if state

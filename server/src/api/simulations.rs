@@ -29,7 +29,14 @@ pub async fn create(
     State(state): State<AppState>,
     Extension(s): Extension<Session>,
     ApiJson(req): ApiJson<SimulationRequest>,
-) -> Result<(StatusCode, [(axum::http::HeaderName, String); 1], ApiJson<JobAccepted>), ApiError> {
+) -> Result<
+    (
+        StatusCode,
+        [(axum::http::HeaderName, String); 1],
+        ApiJson<JobAccepted>,
+    ),
+    ApiError,
+> {
     let scenario = req.validate()?;
     let ctl = jobs::create(&state, JobKind::Simulation, &s.0)?;
     let resp = jobs::accepted(&ctl, JobKind::Simulation);
@@ -111,7 +118,9 @@ pub async fn cancel(
     State(state): State<AppState>,
     Path(JobPath { id }): Path<JobPath>,
 ) -> Result<ApiJson<CancelResponse>, ApiError> {
-    jobs::cancel(&state, &id, JobKind::Simulation).await.map(ApiJson)
+    jobs::cancel(&state, &id, JobKind::Simulation)
+        .await
+        .map(ApiJson)
 }
 
 /// Deletes a simulation: cancelled if live, its run removed; it is gone (404) afterwards.
@@ -124,5 +133,7 @@ pub async fn delete(
     State(state): State<AppState>,
     Path(JobPath { id }): Path<JobPath>,
 ) -> Result<ApiJson<Deleted>, ApiError> {
-    jobs::delete(&state, &id, JobKind::Simulation).await.map(ApiJson)
+    jobs::delete(&state, &id, JobKind::Simulation)
+        .await
+        .map(ApiJson)
 }

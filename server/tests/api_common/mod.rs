@@ -220,8 +220,9 @@ pub fn short_sweep() -> Value {
 pub async fn serve_virtual(dir: &std::path::Path) -> (AppState, Router, std::net::SocketAddr) {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
-    let st =
-        AppState::with_virtual_rig("15x8", dir, SecurityConfig::loopback(addr.port())).unwrap();
+    let st = admit(
+        AppState::with_virtual_rig("15x8", dir, SecurityConfig::loopback(addr.port())).unwrap(),
+    );
     ready(&st).await;
     let app = thrustlab::app(st.clone());
     let served = app.clone();
