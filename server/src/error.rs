@@ -312,8 +312,59 @@ where
                 "request body must be JSON with `Content-Type: application/json`",
             ));
         }
+        let bytes = match serde_json::from_slice::<serde_json::Value>(&bytes) {
+            Ok(serde_json::Value::Object(mut body)) => {
+                whole_numbers(&mut body);
+                serde_json::to_vec(&body).map_or(bytes, axum::body::Bytes::from)
+            }
+            Ok(other) => {
+                return Err(ApiError::bad_request(format!(
+                    "request body must be a JSON object, got {}",
+                    json_kind(&other)
+                )));
+            }
+            // Not JSON: axum's rejection below says where.
+            Err(_) => bytes,
+        };
         let axum::Json(v) = axum::Json::<T>::from_bytes(&bytes)?;
         Ok(ApiJson(v))
+    }
+}
+
+/// Writes every whole number of `body` (`741.0`) as an integer (`741`): JSON Schema's
+/// `integer` is any number without a fraction, serde's `u32` only one written without a
+/// point. Numbers beyond 2⁵³ are left alone (a float there is not exact).
+fn whole_numbers(body: &mut serde_json::Map<String, serde_json::Value>) {
+    fn visit(v: &mut serde_json::Value) {
+        match v {
+            serde_json::Value::Number(n) if n.is_f64() => {
+                if let Some(x) = n.as_f64()
+                    && x.fract() == 0.0
+                    && x.abs() <= 9_007_199_254_740_991.0
+                {
+                    // Exact: |x| ≤ 2⁵³ − 1 and whole.
+                    #[allow(clippy::cast_possible_truncation)]
+                    let i = x as i64;
+                    *v = serde_json::Value::from(i);
+                }
+            }
+            serde_json::Value::Array(a) => a.iter_mut().for_each(visit),
+            serde_json::Value::Object(o) => o.values_mut().for_each(visit),
+            _ => {}
+        }
+    }
+    body.values_mut().for_each(visit);
+}
+
+/// A JSON value's kind in words.
+fn json_kind(v: &serde_json::Value) -> &'static str {
+    match v {
+        serde_json::Value::Null => "null",
+        serde_json::Value::Bool(_) => "a boolean",
+        serde_json::Value::Number(_) => "a number",
+        serde_json::Value::String(_) => "a string",
+        serde_json::Value::Array(_) => "an array",
+        serde_json::Value::Object(_) => "an object",
     }
 }
 

@@ -60,6 +60,7 @@ pub fn document() -> &'static serde_json::Value {
 fn finish_json(doc: &mut serde_json::Value) {
     use serde_json::Value;
     let schemas = doc["components"]["schemas"].clone();
+    open_all_of(doc, &schemas);
     let Some(paths) = doc.get_mut("paths").and_then(Value::as_object_mut) else {
         return;
     };
@@ -94,6 +95,39 @@ fn finish_json(doc: &mut serde_json::Value) {
                 }
             }
         }
+    }
+}
+
+/// A type that flattens a closed one (`#[serde(flatten)]` of a type that refuses unknown
+/// fields) is an `allOf` whose closed part refuses the other part's fields: JSON Schema
+/// checks `additionalProperties` of each part alone. Such parts are inlined open (the
+/// whole is what the server reads or writes; it is not closed by the part).
+fn open_all_of(v: &mut serde_json::Value, schemas: &serde_json::Value) {
+    use serde_json::Value;
+    match v {
+        Value::Object(o) => {
+            if let Some(Value::Array(parts)) = o.get_mut("allOf") {
+                for part in parts.iter_mut() {
+                    let target = part["$ref"]
+                        .as_str()
+                        .and_then(|r| r.strip_prefix("#/components/schemas/"))
+                        .map(|name| schemas[name].clone());
+                    if let Some(t) = target
+                        && t["additionalProperties"] == Value::Bool(false)
+                    {
+                        *part = t;
+                    }
+                    if let Some(p) = part.as_object_mut()
+                        && p.get("additionalProperties") == Some(&Value::Bool(false))
+                    {
+                        p.remove("additionalProperties");
+                    }
+                }
+            }
+            o.values_mut().for_each(|x| open_all_of(x, schemas));
+        }
+        Value::Array(a) => a.iter_mut().for_each(|x| open_all_of(x, schemas)),
+        _ => {}
     }
 }
 

@@ -18,12 +18,23 @@ use crate::speed_loop::{self, SpeedController};
 /// Which controller.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
+#[schema(as = SpeedController)]
 pub enum ControllerKind {
     /// First-order linear ADRC.
     #[default]
     Adrc,
     /// PID.
     Pid,
+}
+
+impl ControllerKind {
+    /// Its name for people (`ADRC`, `PID`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Adrc => "ADRC",
+            Self::Pid => "PID",
+        }
+    }
 }
 
 /// Where the default ADRC input gain came from.

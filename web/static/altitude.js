@@ -31,7 +31,7 @@
 
   function request() {
     const runs = Math.round(num('mc-runs'));
-    if (runs < 0 || runs > 5000) throw new Error('Monte Carlo runs must be 0…5000');
+    if (runs < 0 || runs > 2000) throw new Error('Monte Carlo runs must be 0…2000');
     const body = {
       scenario: $('scenario').value,
       controller: $('controller').value,
@@ -185,8 +185,8 @@
       box.textContent = 'No Monte Carlo runs (set runs > 0).';
       return;
     }
-    // Per controller when the server splits them, else the one summary at the top level.
-    const per = mc.controllers && typeof mc.controllers === 'object' ? Object.entries(mc.controllers) : [['', mc]];
+    // One summary per controller (`monte_carlo.controllers` of the SimulationReport).
+    const per = Object.entries(mc.controllers);
     const head = table.tHead.rows[0];
     head.replaceChildren();
     for (const h of ['metric: p50 [p5, p95]', ...per.map(([n]) => LABELS[n] || n || 'all')]) {
@@ -275,7 +275,7 @@
   $('cancel-sim').addEventListener('click', async () => {
     if (!running) return;
     try {
-      await api('DELETE', `/api/simulations/${encodeURIComponent(running)}`);
+      await api('POST', `/api/simulations/${encodeURIComponent(running)}/cancel`);
     } catch (err) {
       TL.showError(err);
     }

@@ -168,7 +168,7 @@
     const refused = Array.isArray(m.not_identifiable) ? m.not_identifiable : [];
     // Parameters refused for the same reason share a line ("J, B, T_f refused: ...").
     const byReason = new Map();
-    for (const n of refused) byReason.set(n.reason, [...(byReason.get(n.reason) || []), n.symbol || SYMBOL[n.parameter] || n.parameter]);
+    for (const n of refused) byReason.set(n.reason, [...(byReason.get(n.reason) || []), n.symbol]);
     for (const [reason, names] of byReason) lines.push(`${names.join(', ')} not identified: ${reason}`);
     if (m.k_t_source && m.k_t_source.startsWith('K_e')) lines.push('K_t is taken equal to K_e (paper eq. 19)');
     if (lines.length === 0) return;

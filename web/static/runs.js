@@ -18,10 +18,9 @@
     return a;
   }
 
-  /** File names of a run: `files` (names or {name}) or `downloads` ({name, url}). */
+  /** File names of a run (`RunMeta.files` of GET /api/runs). */
   function fileNames(meta) {
-    const files = (meta && (meta.files || meta.downloads)) || [];
-    return Array.isArray(files) ? files.map((f) => (typeof f === 'string' ? f : f && f.name)).filter(Boolean) : [];
+    return meta.files;
   }
 
   function fillFiles(run, td) {

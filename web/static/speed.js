@@ -233,7 +233,7 @@
   $('cancel-step').addEventListener('click', async () => {
     if (!running) return;
     try {
-      await api('DELETE', `/api/speed-tests/${encodeURIComponent(running)}`);
+      await api('POST', `/api/speed-tests/${encodeURIComponent(running)}/cancel`);
     } catch (err) {
       TL.showError(err);
     }

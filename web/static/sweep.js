@@ -166,7 +166,7 @@
   $('cancel-sweep').addEventListener('click', async () => {
     if (!job) return;
     try {
-      await api('DELETE', `/api/sweeps/${encodeURIComponent(job)}`);
+      await api('POST', `/api/sweeps/${encodeURIComponent(job)}/cancel`);
     } catch (err) {
       TL.showError(err, 'sweep-status');
     }

@@ -23,15 +23,33 @@ use crate::api::runs::{mass_schema, rotors_schema};
 use crate::bounds::string_schema;
 use crate::error::{ApiError, ApiJson, ErrorBody};
 
-/// The query of both endpoints.
+/// The query of `/export`: the format, and which propeller and vehicle.
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct ExportQuery {
+    /// `px4`, `ardupilot`, `gazebo`, `rotorpy` or `pybullet`.
+    #[param(schema_with = format_schema)]
+    pub format: String,
+    /// Which propeller of the file (default: the only one).
+    #[serde(default)]
+    #[param(schema_with = prop_schema)]
+    pub prop: Option<String>,
+    /// The vehicle's take-off mass, kg, for the hover values (with `rotors`).
+    #[serde(default)]
+    #[param(schema_with = mass_schema)]
+    pub mass_kg: Option<f64>,
+    /// The vehicle's number of rotors (with `mass_kg`).
+    #[serde(default)]
+    #[param(schema_with = rotors_schema)]
+    pub rotors: Option<u32>,
+}
+
+/// The query of `/exports`: which propeller and vehicle.
 #[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields, default)]
 #[into_params(parameter_in = Query)]
-pub struct ExportQuery {
-    /// `px4`, `ardupilot`, `gazebo`, `rotorpy` or `pybullet` (`/export` only, required
-    /// there).
-    #[param(schema_with = format_schema)]
-    pub format: Option<String>,
+pub struct ExportsQuery {
     /// Which propeller of the file (default: the only one).
     #[param(schema_with = prop_schema)]
     pub prop: Option<String>,
@@ -41,6 +59,16 @@ pub struct ExportQuery {
     /// The vehicle's number of rotors (with `mass_kg`).
     #[param(schema_with = rotors_schema)]
     pub rotors: Option<u32>,
+}
+
+impl From<ExportQuery> for ExportsQuery {
+    fn from(q: ExportQuery) -> Self {
+        Self {
+            prop: q.prop,
+            mass_kg: q.mass_kg,
+            rotors: q.rotors,
+        }
+    }
 }
 
 fn format_schema() -> utoipa::openapi::Object {
@@ -103,13 +131,22 @@ struct Prepared {
     vehicle: Option<Vehicle>,
 }
 
-fn query(q: Result<Query<ExportQuery>, QueryRejection>) -> Result<ExportQuery, ApiError> {
+fn query<T>(q: Result<Query<T>, QueryRejection>) -> Result<T, ApiError> {
     let Query(q) = q.map_err(|e| {
         let text = e.body_text();
         let text = text
             .strip_prefix("Failed to deserialize query string: ")
             .unwrap_or(&text)
             .to_owned();
+        if text.contains("missing field `format`") {
+            return ApiError::bad_field(
+                Some("format".into()),
+                format!(
+                    "format: say which file to make ({})",
+                    Target::ALL.map(Target::name).join(", ")
+                ),
+            );
+        }
         let field = ["mass_kg", "rotors", "format", "prop"]
             .into_iter()
             .find(|f| text.contains(f))
@@ -119,7 +156,7 @@ fn query(q: Result<Query<ExportQuery>, QueryRejection>) -> Result<ExportQuery, A
     Ok(q)
 }
 
-fn vehicle(q: &ExportQuery) -> Result<Option<Vehicle>, ApiError> {
+fn vehicle(q: &ExportsQuery) -> Result<Option<Vehicle>, ApiError> {
     Ok(crate::api::runs::vehicle(q.mass_kg, q.rotors)?)
 }
 
@@ -155,7 +192,7 @@ fn source_run(root: &FsPath, sources: &[String]) -> Option<(String, Dataset)> {
     })
 }
 
-async fn prepare(state: &AppState, id: &str, q: &ExportQuery) -> Result<Prepared, ApiError> {
+async fn prepare(state: &AppState, id: &str, q: &ExportsQuery) -> Result<Prepared, ApiError> {
     let vehicle = vehicle(q)?;
     let file = params_file(state, id)?;
     let params = match file.propeller(q.prop.as_deref()) {
@@ -274,18 +311,9 @@ pub async fn download(
     q: Result<Query<ExportQuery>, QueryRejection>,
 ) -> Result<Response, ApiError> {
     let q = query(q)?;
-    let Some(format) = q.format.as_deref() else {
-        return Err(ApiError::bad_field(
-            Some("format".into()),
-            format!(
-                "format: say which file to make ({})",
-                Target::ALL.map(Target::name).join(", ")
-            ),
-        ));
-    };
-    let target = Target::from_str(format)
+    let target = Target::from_str(&q.format)
         .map_err(|e| ApiError::bad_field(Some("format".into()), format!("format: {e}")))?;
-    let p = prepare(&state, &id, &q).await?;
+    let p = prepare(&state, &id, &q.into()).await?;
     let root = state.storage.root().display().to_string();
     let e = p.export(target, &root).map_err(export_error)?;
     let disposition = format!("attachment; filename=\"{}\"", e.file_name);
@@ -301,10 +329,10 @@ pub async fn download(
 
 /// `GET /api/params/{id}/exports?prop=&mass_kg=&rotors=`: every target's values, their
 /// origins and what is missing, with the download of each.
-#[utoipa::path(get, path = "/params/{id}/exports", operation_id = "list_exports", tag = "identify", params(ParamsPath, ExportQuery),
+#[utoipa::path(get, path = "/params/{id}/exports", operation_id = "list_exports", tag = "identify", params(ParamsPath, ExportsQuery),
     responses(
         (status = 200, description = "Every target's export", body = ExportList),
-        (status = 400, description = "`format` given, an unknown query field, or a value of the wrong type or out of bounds", body = ErrorBody),
+        (status = 400, description = "An unknown query field (`format` belongs to /export), or a value of the wrong type or out of bounds", body = ErrorBody),
         (status = 404, description = "No such parameter file (`latest`: none identified yet)", body = ErrorBody),
         (status = 422, description = "`mass_kg` without `rotors` (or the reverse), or an unknown or ambiguous `prop`", body = ErrorBody),
         (status = 500, description = "The stored file is damaged", body = ErrorBody),
@@ -312,15 +340,9 @@ pub async fn download(
 pub async fn list(
     State(state): State<AppState>,
     Path(ParamsPath { id }): Path<ParamsPath>,
-    q: Result<Query<ExportQuery>, QueryRejection>,
+    q: Result<Query<ExportsQuery>, QueryRejection>,
 ) -> Result<ApiJson<ExportList>, ApiError> {
     let q = query(q)?;
-    if q.format.is_some() {
-        return Err(ApiError::bad_field(
-            Some("format".into()),
-            "format: this lists every format; download one from /export?format=…",
-        ));
-    }
     let p = prepare(&state, &id, &q).await?;
     let root = state.storage.root().display().to_string();
     let exports = Target::ALL

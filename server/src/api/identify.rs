@@ -123,7 +123,7 @@ pub struct DynamicSummary {
 /// The motor part of a propeller's identification: the parameter file's motor constants
 /// and what the page shows about the fit.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
-pub struct MotorReport {
+pub struct MotorIdentification {
     /// The constants (those the data could not give are `null`, with the reason in
     /// `not_identifiable`).
     #[serde(flatten)]
@@ -146,7 +146,7 @@ pub struct MotorReport {
 
 /// One propeller's identification.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
-pub struct PropellerReport {
+pub struct PropellerIdentification {
     /// Propeller.
     pub prop: String,
     /// The runs pooled.
@@ -172,14 +172,14 @@ pub struct PropellerReport {
     /// The fitted curve with its band.
     pub curve: Vec<CurvePoint>,
     /// The motor.
-    pub motor: MotorReport,
+    pub motor: MotorIdentification,
 }
 
 /// The answer of `POST /api/identify`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct IdentifyReport {
     /// By propeller.
-    pub propellers: BTreeMap<String, PropellerReport>,
+    pub propellers: BTreeMap<String, PropellerIdentification>,
     /// The parameter file stored (now the server's current parameters).
     pub params_id: String,
     /// Where to get it.
@@ -302,7 +302,10 @@ fn finite(x: f64) -> Option<f64> {
 }
 
 /// The propeller part of a report (its motor filled in later) and the parameters.
-fn fit_group(prop: &str, g: &Group) -> Result<(PropellerReport, PropellerParams), ApiError> {
+fn fit_group(
+    prop: &str,
+    g: &Group,
+) -> Result<(PropellerIdentification, PropellerParams), ApiError> {
     let pts: Vec<&StepResult> = g
         .steps
         .iter()
@@ -350,7 +353,7 @@ fn fit_group(prop: &str, g: &Group) -> Result<(PropellerReport, PropellerParams)
             torque_nm: s.torque_nm,
         })
         .collect();
-    let report = PropellerReport {
+    let report = PropellerIdentification {
         prop: prop.to_owned(),
         runs: g.runs.clone(),
         c_th: estimate_rpm(&thrust),
@@ -372,7 +375,12 @@ fn fit_group(prop: &str, g: &Group) -> Result<(PropellerReport, PropellerParams)
         },
         points,
         curve,
-        motor: MotorReport::failed(MotorStatus::Failed, String::new(), Vec::new(), Vec::new()),
+        motor: MotorIdentification::failed(
+            MotorStatus::Failed,
+            String::new(),
+            Vec::new(),
+            Vec::new(),
+        ),
     };
     // The dimensions from the runs' own metadata, else the preset's; 0 = not known (a
     // hardware propeller named in the request only).
@@ -402,7 +410,7 @@ fn fit_group(prop: &str, g: &Group) -> Result<(PropellerReport, PropellerParams)
 /// The constants the motor needs in full (b0 = K_t/(J R_a) and the model of eqs. 16–20).
 const MOTOR_REQUIRED: [&str; 5] = ["K_t", "K_e", "R_a", "I₀", "J"];
 
-impl MotorReport {
+impl MotorIdentification {
     /// Nothing identified, and why.
     fn failed(status: MotorStatus, error: String, runs: Vec<String>, without: Vec<String>) -> Self {
         Self {
@@ -426,7 +434,7 @@ impl MotorReport {
 /// Identifies the motor from the rig folders of one propeller's runs (all of them pooled
 /// into one data set). Blocking (file reads and the step fit). `root` (the data
 /// directory) is shown as `<data>` in the messages.
-fn identify_motor(dirs: &RigDirs, pole_pairs: Option<u32>, root: &FsPath) -> MotorReport {
+fn identify_motor(dirs: &RigDirs, pole_pairs: Option<u32>, root: &FsPath) -> MotorIdentification {
     let root = root.display().to_string();
     let scrub = |s: &str| s.replace(&root, "<data>");
     let without: Vec<String> = dirs
@@ -468,7 +476,7 @@ fn identify_motor(dirs: &RigDirs, pole_pairs: Option<u32>, root: &FsPath) -> Mot
         } else {
             MotorStatus::Failed
         };
-        return MotorReport::failed(status, error, runs, without);
+        return MotorIdentification::failed(status, error, runs, without);
     };
     let fit = fit_motor(&ds, &MotorFitOptions::for_dataset(&ds));
     // The importer says why a run's raw samples gave no duty steps; that, not "no time
@@ -539,7 +547,7 @@ fn identify_motor(dirs: &RigDirs, pole_pairs: Option<u32>, root: &FsPath) -> Mot
         ),
         _ => (MotorStatus::Partial, None),
     };
-    MotorReport {
+    MotorIdentification {
         constants,
         status,
         error,
@@ -599,7 +607,12 @@ pub async fn identify(
         groups
             .values()
             .map(|_| {
-                MotorReport::failed(MotorStatus::Failed, error.clone(), Vec::new(), Vec::new())
+                MotorIdentification::failed(
+                    MotorStatus::Failed,
+                    error.clone(),
+                    Vec::new(),
+                    Vec::new(),
+                )
             })
             .collect()
     });

@@ -391,8 +391,10 @@ pub async fn create_speed_test(
             created: rfc3339_now(),
             label: req.label.clone().unwrap_or_else(|| {
                 format!(
-                    "{:?} step {}→{} r/min",
-                    req.controller, step.from_rpm, step.to_rpm
+                    "{} step {}→{} r/min",
+                    req.controller.name(),
+                    step.from_rpm,
+                    step.to_rpm
                 )
             }),
             prop: Some(info.prop.clone()),

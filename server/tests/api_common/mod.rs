@@ -242,3 +242,47 @@ pub async fn http_get(addr: std::net::SocketAddr, path: &str, host: Option<&str>
     sock.read_to_string(&mut out).await.unwrap();
     out
 }
+
+/// `thrustlab serve` on a free loopback port of the virtual rig; the child and its address.
+pub fn serve_binary(data: &std::path::Path) -> (std::process::Child, String) {
+    use std::io::BufRead;
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_thrustlab"))
+        .args(["serve", "--bind", "127.0.0.1:0", "--data"])
+        .arg(data)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
+    let addr = loop {
+        let line = lines.next().expect("the server's first lines").unwrap();
+        if let Some(rest) = line.strip_prefix("thrustlab: serving on http://") {
+            break rest.trim_end_matches('/').to_owned();
+        }
+    };
+    // Keep reading its output so that it never blocks on a full pipe.
+    std::thread::spawn(move || lines.for_each(drop));
+    (child, addr)
+}
+
+/// A session id the server at `addr` issues (the `X-Thrustlab-Session` header of a first
+/// request), for clients that send it as a header.
+pub fn issued_session(addr: &str) -> String {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(addr).unwrap();
+    s.write_all(
+        format!("GET /api/health HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").as_bytes(),
+    )
+    .unwrap();
+    let mut answer = String::new();
+    s.read_to_string(&mut answer).unwrap();
+    answer
+        .lines()
+        .find_map(|l| {
+            let (k, v) = l.split_once(':')?;
+            k.eq_ignore_ascii_case("x-thrustlab-session")
+                .then(|| v.trim().to_owned())
+        })
+        .unwrap_or_else(|| panic!("no session header in {answer}"))
+}
