@@ -70,11 +70,14 @@ pub fn throttle_fraction(us: f64) -> f64 {
 }
 
 /// A sampled duty-step test: armature voltage in, current and speed out.
+///
+/// The samples need not be equally spaced: a host's readings jitter, and a reading that did
+/// not come leaves a longer interval. The fits simulate each interval with its own length.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct TimeSeries {
-    /// Sample times, s, equally spaced.
+    /// Sample times, s, increasing.
     pub t_s: Vec<f64>,
-    /// Armature (motor-side) voltage, V, held over each sample period.
+    /// Armature (motor-side) voltage, V, held from each sample to the next.
     pub voltage_v: Vec<f64>,
     /// Motor current, A.
     pub current_a: Vec<f64>,
@@ -83,13 +86,17 @@ pub struct TimeSeries {
 }
 
 impl TimeSeries {
-    /// Mean sample period, s (NaN with fewer than two samples).
+    /// The typical (median) sample interval, s (NaN with fewer than two samples).
     pub fn sample_period(&self) -> f64 {
-        match (self.t_s.first(), self.t_s.last()) {
-            (Some(a), Some(b)) if self.t_s.len() > 1 => (b - a) / (self.t_s.len() - 1) as f64,
-            _ => f64::NAN,
-        }
+        median_interval(&self.t_s)
     }
+}
+
+/// The median interval between consecutive instants `t_s`, s (NaN with fewer than two).
+pub fn median_interval(t_s: &[f64]) -> f64 {
+    let mut dt: Vec<f64> = t_s.windows(2).map(|w| w[1] - w[0]).collect();
+    dt.sort_by(f64::total_cmp);
+    dt.get(dt.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
 /// File format a dataset came from.

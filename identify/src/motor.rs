@@ -145,21 +145,58 @@ impl MotorParams {
     }
 }
 
-/// A motor discretised at a fixed step `dt`: the exact zero-order-hold transition of its
-/// linear part, computed once.
-#[derive(Debug, Clone)]
-pub struct DiscreteMotor {
-    params: MotorParams,
-    dt: f64,
+/// The exact zero-order-hold transition of a motor's linear part over one step: the state
+/// map `Φ = e^{A dt}` and the responses to the voltage and to the load torque held over it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Zoh {
     phi: Matrix2<f64>,
     gamma_u: Vector2<f64>,
     gamma_load: Vector2<f64>,
 }
 
-impl DiscreteMotor {
-    /// Discretises `params` at step `dt` (s).
-    pub fn new(params: MotorParams, dt: f64) -> Self {
-        let p = &params;
+impl Zoh {
+    /// The transition of `p` over `dt` (s).
+    fn of(p: &MotorParams, dt: f64) -> Self {
+        Transition::of(p, dt).zoh()
+    }
+
+    /// Advances `state` under armature voltage `u_a` held over the step and the external
+    /// load `load(ω)` plus the Coulomb friction `t_f`, taken at the predicted mid-step speed.
+    #[inline]
+    fn advance(&self, t_f: f64, state: &mut MotorState, u_a: f64, load: impl Fn(f64) -> f64) {
+        let x = Vector2::new(state.current, state.omega);
+        // The same value as `MotorParams::friction`, without calling tanh where it is ±1.
+        let torque = |w: f64| load(w) + t_f * saturated_tanh(w / FRICTION_SMOOTHING_RAD_S);
+        let free = self.phi * x + self.gamma_u * u_a;
+        // Only the predicted speed is needed for the mid-step load.
+        let predicted_omega = free[1] + self.gamma_load[1] * torque(x[1]);
+        let mid = 0.5 * (x[1] + predicted_omega);
+        let load_mid = torque(mid);
+        state.current = free[0] + self.gamma_load[0] * load_mid;
+        state.omega = free[1] + self.gamma_load[1] * load_mid;
+    }
+}
+
+/// A [`Zoh`] with `Φ − I` in place of `Φ`, the form transitions are composed in: over a
+/// microsecond `Φ` is the identity to within 10⁻³ and a small constant's part of it (B's, say)
+/// lies below the rounding of 1, where `Φ − I` keeps its digits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Transition {
+    phi_minus_i: Matrix2<f64>,
+    gamma_u: Vector2<f64>,
+    gamma_load: Vector2<f64>,
+}
+
+impl Transition {
+    /// No time at all.
+    const NONE: Self = Self {
+        phi_minus_i: Matrix2::new(0.0, 0.0, 0.0, 0.0),
+        gamma_u: Vector2::new(0.0, 0.0),
+        gamma_load: Vector2::new(0.0, 0.0),
+    };
+
+    /// The transition of `p` over `dt` (s).
+    fn of(p: &MotorParams, dt: f64) -> Self {
         let mut m = Matrix4::zeros();
         m[(0, 0)] = -p.r_a / p.l_a;
         m[(0, 1)] = -p.k_e / p.l_a;
@@ -167,11 +204,48 @@ impl DiscreteMotor {
         m[(1, 1)] = -p.b / p.j;
         m[(0, 2)] = 1.0 / p.l_a; // voltage input
         m[(1, 3)] = -1.0 / p.j; // load torque input
-        let e = expm4(m * dt);
+        let e = expm1_4(m * dt);
         Self {
-            phi: e.fixed_view::<2, 2>(0, 0).into_owned(),
+            phi_minus_i: e.fixed_view::<2, 2>(0, 0).into_owned(),
             gamma_u: e.fixed_view::<2, 1>(0, 2).into_owned(),
             gamma_load: e.fixed_view::<2, 1>(0, 3).into_owned(),
+        }
+    }
+
+    /// `self`, then `next`, with the same inputs held over both: exactly the transition over
+    /// the sum of the two steps (`e^{A a} e^{A b} = e^{A (a + b)}`).
+    fn then(&self, next: &Self) -> Self {
+        let (a, b) = (self, next);
+        Self {
+            phi_minus_i: a.phi_minus_i + b.phi_minus_i + b.phi_minus_i * a.phi_minus_i,
+            gamma_u: a.gamma_u + b.gamma_u + b.phi_minus_i * a.gamma_u,
+            gamma_load: a.gamma_load + b.gamma_load + b.phi_minus_i * a.gamma_load,
+        }
+    }
+
+    fn zoh(&self) -> Zoh {
+        Zoh {
+            phi: Matrix2::identity() + self.phi_minus_i,
+            gamma_u: self.gamma_u,
+            gamma_load: self.gamma_load,
+        }
+    }
+}
+
+/// A motor discretised at a fixed step `dt`: the exact zero-order-hold transition of its
+/// linear part, computed once. For a time base of unequal steps, see [`TimeBaseMotor`].
+#[derive(Debug, Clone)]
+pub struct DiscreteMotor {
+    params: MotorParams,
+    dt: f64,
+    zoh: Zoh,
+}
+
+impl DiscreteMotor {
+    /// Discretises `params` at step `dt` (s).
+    pub fn new(params: MotorParams, dt: f64) -> Self {
+        Self {
+            zoh: Zoh::of(&params, dt),
             params,
             dt,
         }
@@ -190,17 +264,139 @@ impl DiscreteMotor {
     /// Advances `state` by one step under armature voltage `u_a` (held over the step) and
     /// the external load torque `load(ω)` (e.g. the propeller's drag torque).
     pub fn step(&self, state: &mut MotorState, u_a: f64, load: impl Fn(f64) -> f64) {
-        let x = Vector2::new(state.current, state.omega);
-        let t_f = self.params.t_f;
-        // The same value as `MotorParams::friction`, without calling tanh where it is ±1.
-        let torque = |w: f64| load(w) + t_f * saturated_tanh(w / FRICTION_SMOOTHING_RAD_S);
-        let free = self.phi * x + self.gamma_u * u_a;
-        // Only the predicted speed is needed for the mid-step load.
-        let predicted_omega = free[1] + self.gamma_load[1] * torque(x[1]);
-        let mid = 0.5 * (x[1] + predicted_omega);
-        let load_mid = torque(mid);
-        state.current = free[0] + self.gamma_load[0] * load_mid;
-        state.omega = free[1] + self.gamma_load[1] * load_mid;
+        self.zoh.advance(self.params.t_f, state, u_a, load);
+    }
+}
+
+/// Resolution of a [`TimeBase`], s: the `Time (s)` column of a run's `raw.csv` is written
+/// to the microsecond.
+pub const TIME_QUANTUM_S: f64 = 1e-6;
+
+/// The sample instants of one or more series, which need not be equally spaced (a host
+/// whose readings jitter, readings that never came), in whole [`TIME_QUANTUM_S`]: the
+/// distinct intervals, and which of them each interval is. Built once for a set of series
+/// (a run's duty steps share most of their intervals), it lets [`TimeBaseMotor`] discretise
+/// each distinct interval once, whatever the motor's constants.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TimeBase {
+    /// The distinct intervals, quanta, ascending.
+    distinct: Vec<u64>,
+    /// For each interval of each series, one after the other, its place in `distinct`.
+    index: Vec<usize>,
+    /// Where each series' intervals start in `index` (and, last, the end).
+    starts: Vec<usize>,
+}
+
+impl TimeBase {
+    /// The time base of the series of instants `series` (s). The instants are rounded to
+    /// the quantum (not the intervals, so that the rounding does not add up). `Err((n, k))`:
+    /// sample `k` of series `n` is not finite or is not later than sample `k − 1`.
+    pub fn new(series: &[&[f64]]) -> Result<Self, (usize, usize)> {
+        let mut steps = Vec::with_capacity(series.iter().map(|t| t.len()).sum());
+        let mut starts = vec![0];
+        for (n, t_s) in series.iter().enumerate() {
+            let mut last: Option<(f64, i64)> = None;
+            for (k, &t) in t_s.iter().enumerate() {
+                let q = (t / TIME_QUANTUM_S).round();
+                // Within ±2⁵³ quanta (285 years) every whole number is exact.
+                if !q.is_finite() || q.abs() > 9.0e15 || last.is_some_and(|(p, _)| t <= p) {
+                    return Err((n, k));
+                }
+                let q = q as i64;
+                if let Some((_, p)) = last {
+                    steps.push((q - p) as u64);
+                }
+                last = Some((t, q));
+            }
+            starts.push(steps.len());
+        }
+        let mut distinct = steps.clone();
+        distinct.sort_unstable();
+        distinct.dedup();
+        let index = steps
+            .iter()
+            .map(|n| distinct.binary_search(n).unwrap_or_default())
+            .collect();
+        Ok(Self {
+            distinct,
+            index,
+            starts,
+        })
+    }
+
+    /// Number of intervals of series `n` (one fewer than its samples).
+    pub fn intervals(&self, n: usize) -> usize {
+        self.starts[n + 1] - self.starts[n]
+    }
+
+    /// Interval `k` of series `n` (from sample `k` to `k + 1`), s, as the quantum resolves
+    /// it.
+    pub fn interval(&self, n: usize, k: usize) -> f64 {
+        self.distinct[self.index[self.starts[n] + k]] as f64 * TIME_QUANTUM_S
+    }
+}
+
+/// A motor discretised on a [`TimeBase`]: the exact zero-order-hold transition of its linear
+/// part over each distinct interval. From one matrix exponential over a quantum and its
+/// squarings (1, 2, 4, … quanta), each distinct interval is the one before it plus the
+/// difference (most often a quantum or two): a couple of 2×2 products per distinct interval.
+#[derive(Debug, Clone)]
+pub struct TimeBaseMotor<'a> {
+    t_f: f64,
+    base: &'a TimeBase,
+    zoh: Vec<Zoh>,
+}
+
+impl<'a> TimeBaseMotor<'a> {
+    /// Discretises `params` on every interval of `base`.
+    pub fn new(params: &MotorParams, base: &'a TimeBase) -> Self {
+        let widest = base.distinct.windows(2).map(|w| w[1] - w[0]);
+        let widest = widest
+            .chain(base.distinct.first().copied())
+            .max()
+            .unwrap_or(0);
+        let bits = (u64::BITS - widest.leading_zeros()) as usize;
+        // powers[b]: the transition over 2^b quanta.
+        let mut powers = Vec::with_capacity(bits);
+        if bits > 0 {
+            powers.push(Transition::of(params, TIME_QUANTUM_S));
+        }
+        for b in 1..bits {
+            let p = powers[b - 1];
+            powers.push(p.then(&p));
+        }
+        let mut zoh = Vec::with_capacity(base.distinct.len());
+        let (mut at, mut upto) = (0, Transition::NONE);
+        for &n in &base.distinct {
+            let gap = n - at;
+            upto = powers
+                .iter()
+                .enumerate()
+                .filter(|(b, _)| (gap >> b) & 1 == 1)
+                .fold(upto, |z, (_, p)| z.then(p));
+            at = n;
+            zoh.push(upto.zoh());
+        }
+        Self {
+            t_f: params.t_f,
+            base,
+            zoh,
+        }
+    }
+
+    /// Advances `state` over interval `k` of series `n` of the time base (from sample `k` to
+    /// `k + 1`) under armature voltage `u_a` held over it and the external load torque
+    /// `load(ω)`.
+    pub fn step(
+        &self,
+        n: usize,
+        k: usize,
+        state: &mut MotorState,
+        u_a: f64,
+        load: impl Fn(f64) -> f64,
+    ) {
+        let b = self.base;
+        self.zoh[b.index[b.starts[n] + k]].advance(self.t_f, state, u_a, load);
     }
 }
 
@@ -216,9 +412,10 @@ fn saturated_tanh(x: f64) -> f64 {
     }
 }
 
-/// Matrix exponential of a 4×4 matrix by scaling and squaring with a Taylor series; exact to
-/// rounding for the well-conditioned blocks used here.
-fn expm4(m: Matrix4<f64>) -> Matrix4<f64> {
+/// `e^m − I` of a 4×4 matrix by scaling and squaring a Taylor series, squared in that form
+/// (`e^{2a} − I = 2 (e^a − I) + (e^a − I)²`) so that entries far below one keep their
+/// digits; exact to rounding for the well-conditioned blocks used here.
+fn expm1_4(m: Matrix4<f64>) -> Matrix4<f64> {
     let norm = m.abs().row_sum().max();
     let squarings = if norm > 0.5 {
         (norm / 0.5).log2().ceil() as i32
@@ -226,14 +423,14 @@ fn expm4(m: Matrix4<f64>) -> Matrix4<f64> {
         0
     };
     let a = m / 2f64.powi(squarings);
-    let mut term = Matrix4::identity();
-    let mut sum = Matrix4::identity();
-    for k in 1..=20 {
+    let mut term = a;
+    let mut sum = a;
+    for k in 2..=20 {
         term = term * a / k as f64;
         sum += term;
     }
     for _ in 0..squarings {
-        sum = sum * sum;
+        sum = sum * 2.0 + sum * sum;
     }
     sum
 }
@@ -324,6 +521,115 @@ mod tests {
         }
         assert_eq!(saturated_tanh(f64::INFINITY), 1.0);
         assert!(saturated_tanh(f64::NAN).is_nan());
+    }
+
+    /// `v` and `s` agree to rounding (10⁻⁹ in speed, 10⁻⁸ in current, relative).
+    fn assert_same_state(v: MotorState, s: MotorState) {
+        assert!((v.omega - s.omega).abs() < 1e-9 * s.omega, "{v:?} {s:?}");
+        assert!(
+            (v.current - s.current).abs() < 1e-8 * s.current.abs(),
+            "{v:?} {s:?}"
+        );
+    }
+
+    /// The AT4125 with its 15×8 from rest at 22.2 V over `base`.
+    fn spin_up_on(base: &TimeBase) -> MotorState {
+        let p = MotorParams::preset("at4125-540kv").expect("preset");
+        let m = TimeBaseMotor::new(&p, base);
+        let mut s = MotorState::default();
+        for k in 0..base.intervals(0) {
+            m.step(0, k, &mut s, 22.2, |w| 6e-7 * w * w.abs());
+        }
+        s
+    }
+
+    #[test]
+    fn a_time_base_of_equal_steps_is_the_fixed_step() {
+        let p = MotorParams::preset("at4125-540kv").expect("preset");
+        let t: Vec<f64> = (0..=250).map(|k| k as f64 * 4e-3).collect();
+        let base = TimeBase::new(&[&t]).expect("increasing");
+        assert!((base.interval(0, 17) - 4e-3).abs() < 1e-15);
+        let fixed = DiscreteMotor::new(p, 4e-3);
+        let mut s = MotorState::default();
+        for _ in 0..250 {
+            fixed.step(&mut s, 22.2, |w| 6e-7 * w * w.abs());
+        }
+        // 4000 quanta composed from 2⁰…2¹¹ against one matrix exponential at 4 ms.
+        let v = spin_up_on(&base);
+        assert_same_state(v, s);
+    }
+
+    #[test]
+    fn each_interval_is_discretised_at_its_own_length() {
+        let p = MotorParams::preset("at4125-540kv").expect("preset");
+        // A 4 ms grid, each instant up to ±1.2 ms off (whole µs), readings 7, 8 and 100
+        // missing.
+        let mut t: Vec<f64> = (0..300)
+            .map(|k| k as f64 * 4e-3 + ((k * 7919) % 2401) as f64 * 1e-6 - 1.2e-3)
+            .collect();
+        for k in [100, 8, 7] {
+            t.remove(k);
+        }
+        // Behind another series: the two share their intervals.
+        let other: Vec<f64> = (0..50).map(|k| 1.0 + k as f64 * 3.999e-3).collect();
+        let base = TimeBase::new(&[&other, &t]).expect("increasing");
+        let joint = TimeBaseMotor::new(&p, &base);
+        let mut s = MotorState::default();
+        let mut v = MotorState::default();
+        for k in 0..base.intervals(1) {
+            joint.step(1, k, &mut v, 22.2, |w| 6e-7 * w * w.abs());
+        }
+        for w in t.windows(2) {
+            DiscreteMotor::new(p.clone(), w[1] - w[0]).step(&mut s, 22.2, |w| 6e-7 * w * w.abs());
+        }
+        assert_same_state(v, s);
+    }
+
+    #[test]
+    fn a_small_constant_keeps_its_effect_on_a_time_base() {
+        // B of the U8 at 1 ppm of a typical value moves the speed by ~10⁻¹³ relative per
+        // 1 µs quantum, below the rounding of 1: the fit's finite differences still see it.
+        let mut p = MotorParams::preset("u8-kv100").expect("preset");
+        p.b = 2e-7;
+        let t: Vec<f64> = (0..=1000).map(|k| k as f64 * 1e-4).collect();
+        let base = TimeBase::new(&[&t]).expect("increasing");
+        let speed = |b: f64, on_base: bool| {
+            let q = MotorParams { b, ..p.clone() };
+            let (tb, fixed) = (TimeBaseMotor::new(&q, &base), DiscreteMotor::new(q, 1e-4));
+            let mut s = MotorState::default();
+            for k in 0..1000 {
+                if on_base {
+                    tb.step(0, k, &mut s, 44.4, |w| 8e-6 * w * w.abs());
+                } else {
+                    fixed.step(&mut s, 44.4, |w| 8e-6 * w * w.abs());
+                }
+            }
+            s.omega
+        };
+        let db = 1e-6 * p.b;
+        let on_base = speed(p.b + db, true) - speed(p.b, true);
+        let fixed = speed(p.b + db, false) - speed(p.b, false);
+        assert!(
+            fixed < 0.0 && (on_base / fixed - 1.0).abs() < 0.01,
+            "{on_base} vs {fixed}"
+        );
+    }
+
+    #[test]
+    fn a_time_base_must_increase() {
+        let ok = [0.0, 1e-3];
+        assert_eq!(TimeBase::new(&[&ok, &[0.0, 1e-3, 1e-3]]), Err((1, 2)));
+        assert_eq!(TimeBase::new(&[&[0.0, 2e-3, 1e-3]]), Err((0, 2)));
+        assert_eq!(TimeBase::new(&[&[f64::NAN, 1.0]]), Err((0, 0)));
+        assert_eq!(TimeBase::new(&[&[0.0, f64::INFINITY]]), Err((0, 1)));
+        assert_eq!(TimeBase::new(&[&[1.0]]).map(|b| b.intervals(0)), Ok(0));
+        // Closer than the quantum: a step of no time.
+        let base = TimeBase::new(&[&[0.0, 0.2e-6, 1e-3]]).expect("increasing");
+        assert_eq!(base.interval(0, 0), 0.0);
+        assert_eq!(
+            spin_up_on(&base),
+            spin_up_on(&TimeBase::new(&[&ok]).expect("ok"))
+        );
     }
 
     #[test]

@@ -185,6 +185,12 @@ fn a_virtual_sweep_yields_the_inertia_from_its_raw_samples() {
     // constant and the tachometer reads whole r/min: together a few per cent at most, so
     // 3 % (about 4 standard errors).
     let (j, ci) = at("j");
+    // The figure, passing or not (past the test capture): how close a loaded machine gets.
+    println!(
+        "J = {j:.4e} kg·m², truth {:.4e}: {:+.2} %",
+        truth.j_kg_m2,
+        100.0 * (j / truth.j_kg_m2 - 1.0)
+    );
     assert!(
         (j - truth.j_kg_m2).abs() / truth.j_kg_m2 < 0.03,
         "J = {j} kg·m², truth {}",

@@ -406,6 +406,12 @@ async fn an_unslewed_sweep_steps_the_duty_and_its_step_responses_give_j() {
         .and_then(|d| d.get("j"))
         .unwrap_or_else(|| panic!("no J: {:?} {:?}", fit.not_identifiable, ds.meta.notes))
         .value;
+    // The figure, passing or not: how close a loaded machine gets.
+    println!(
+        "J = {j:.4e} kg·m², truth {:.4e}: {:+.2} %",
+        truth.j_kg_m2,
+        100.0 * (j / truth.j_kg_m2 - 1.0)
+    );
     assert!(
         (j / truth.j_kg_m2 - 1.0).abs() < 0.05,
         "J = {j} against {}: {:?}; {} steps of {:?} samples; notes {:?}",

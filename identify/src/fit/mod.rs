@@ -43,6 +43,14 @@ pub enum FitError {
         /// What was being fitted.
         what: String,
     },
+    /// Sample times that do not increase (or are not finite).
+    #[error("{what}: the time of sample {index} does not follow the previous sample's")]
+    NotIncreasing {
+        /// What was being fitted.
+        what: String,
+        /// Index of the offending sample.
+        index: usize,
+    },
     /// NaN or infinite input.
     #[error("{what}: non-finite value at point {index}")]
     NonFinite {

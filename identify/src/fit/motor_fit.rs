@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use super::linalg::{correlation, least_squares};
 use super::{Estimate, FitError};
 use crate::dataset::{Dataset, Format, TimeSeries};
-use crate::motor::{DiscreteMotor, MotorParams, MotorState};
+use crate::motor::{MotorParams, MotorState, TimeBase, TimeBaseMotor};
 use crate::units::{ke_to_kv, rpm_to_rad_s};
 
 /// Samples per electrical time constant needed to identify `L_a`.
@@ -76,7 +76,8 @@ pub struct DynamicFit {
     pub correlation: Vec<Vec<f64>>,
     /// Mechanical time constant `J R_a/(K_e K_t)`, s.
     pub mechanical_time_constant_s: f64,
-    /// Sample period of the data, s.
+    /// Typical (median) sample period of the data, s (the fit simulates every interval
+    /// with its own length).
     pub sample_period_s: f64,
     /// RMS speed residual, rad/s.
     pub rmse_speed_rad_s: f64,
@@ -398,8 +399,27 @@ const NAMES: [&str; 7] = ["r_a", "k_e", "j", "b", "t_f", "k_q", "l_a"];
 /// Typical magnitudes of the parameters (scales for the LM coordinates of B, T_f, k_q).
 const TYPICAL: Phys = [0.1, 0.02, 1e-3, 1e-5, 1e-2, 1e-6, 1e-4];
 
-fn simulate(p: &Phys, s: &TimeSeries) -> (Vec<f64>, Vec<f64>) {
-    let dt = s.sample_period();
+/// The joint time base of `steps` (their samples need not be equally spaced).
+fn time_base(steps: &[TimeSeries]) -> Result<TimeBase, FitError> {
+    let t: Vec<&[f64]> = steps.iter().map(|s| s.t_s.as_slice()).collect();
+    TimeBase::new(&t).map_err(|(n, index)| FitError::NotIncreasing {
+        what: format!("duty step {}", n + 1),
+        index,
+    })
+}
+
+/// The sample period the steps resolve: the longest of their typical (median) intervals.
+fn typical_period(steps: &[TimeSeries]) -> f64 {
+    steps
+        .iter()
+        .map(TimeSeries::sample_period)
+        .fold(0.0, f64::max)
+}
+
+/// The responses `(ω, I)` of the motor `p` to the voltages of each of `steps`, each
+/// voltage held over its own interval of `base` (the steps' time base), from each step's
+/// first sample.
+fn simulate(p: &Phys, steps: &[TimeSeries], base: &TimeBase) -> Vec<(Vec<f64>, Vec<f64>)> {
     let params = MotorParams {
         r_a: p[0],
         l_a: p[6],
@@ -411,25 +431,29 @@ fn simulate(p: &Phys, s: &TimeSeries) -> (Vec<f64>, Vec<f64>) {
         pole_pairs: 1,
     };
     let k_q = p[5];
-    let m = DiscreteMotor::new(params, dt);
-    let n = s.t_s.len();
-    let mut st = MotorState {
-        current: s.current_a[0],
-        omega: s.speed_rad_s[0],
-    };
-    let (mut w, mut i) = (Vec::with_capacity(n), Vec::with_capacity(n));
-    w.push(st.omega);
-    i.push(st.current);
-    for k in 0..n - 1 {
-        m.step(&mut st, s.voltage_v[k], |om| k_q * om * om.abs());
+    let m = TimeBaseMotor::new(&params, base);
+    let one = |(n, s): (usize, &TimeSeries)| {
+        let len = s.t_s.len();
+        let mut st = MotorState {
+            current: s.current_a[0],
+            omega: s.speed_rad_s[0],
+        };
+        let (mut w, mut i) = (Vec::with_capacity(len), Vec::with_capacity(len));
         w.push(st.omega);
         i.push(st.current);
-    }
-    (w, i)
+        for k in 0..len - 1 {
+            m.step(n, k, &mut st, s.voltage_v[k], |om| k_q * om * om.abs());
+            w.push(st.omega);
+            i.push(st.current);
+        }
+        (w, i)
+    };
+    steps.iter().enumerate().map(one).collect()
 }
 
 /// Linear initial guess: `U = R I + K_e ω` over all samples, then
-/// `J dω/dt = K_e I − B ω − T_f − k_q ω²` with central differences.
+/// `J dω/dt = K_e I − B ω − T_f − k_q ω²` with central differences over the true
+/// neighbouring intervals.
 fn initial_guess(steps: &[TimeSeries]) -> Result<Phys, FitError> {
     let (mut u, mut i, mut w) = (Vec::new(), Vec::new(), Vec::new());
     for s in steps {
@@ -442,10 +466,9 @@ fn initial_guess(steps: &[TimeSeries]) -> Result<Phys, FitError> {
     // K_t I = J ω̇ + B ω + T_f sign ω + k_q ω|ω|  →  regress K_e I on those four columns.
     let (mut dw, mut ti, mut om, mut sign, mut om2) = (vec![], vec![], vec![], vec![], vec![]);
     for s in steps {
-        let dt = s.sample_period();
         for k in 1..s.t_s.len().saturating_sub(1) {
             let wk = s.speed_rad_s[k];
-            dw.push((s.speed_rad_s[k + 1] - s.speed_rad_s[k - 1]) / (2.0 * dt));
+            dw.push((s.speed_rad_s[k + 1] - s.speed_rad_s[k - 1]) / (s.t_s[k + 1] - s.t_s[k - 1]));
             ti.push(ke * s.current_a[k]);
             om.push(wk);
             sign.push(wk.signum());
@@ -457,7 +480,7 @@ fn initial_guess(steps: &[TimeSeries]) -> Result<Phys, FitError> {
         &[&dw, &om, &sign, &om2],
         &ti,
     )?;
-    let dt = steps[0].sample_period();
+    let dt = typical_period(steps);
     Ok([
         r,
         ke,
@@ -572,7 +595,8 @@ pub fn fit_dynamics(
             need: 50,
         });
     }
-    let dt = steps[0].sample_period();
+    let time = time_base(steps)?;
+    let dt = typical_period(steps);
     let guess = initial_guess(steps)?;
     // Channel scales: the spread of each measured signal (refined to the residual noise
     // after a first pass, so that the covariance is weighted by the actual noise).
@@ -614,8 +638,7 @@ pub fn fit_dynamics(
         let f = |x: &[f64]| {
             let p = to_phys(x);
             let mut r = Vec::with_capacity(2 * total);
-            for s in steps {
-                let (w, i) = simulate(&p, s);
+            for (s, (w, i)) in steps.iter().zip(simulate(&p, steps, &time)) {
                 r.extend(w.iter().zip(&s.speed_rad_s).map(|(a, b)| (a - b) / sw));
                 r.extend(i.iter().zip(&s.current_a).map(|(a, b)| (a - b) / si));
             }
@@ -630,8 +653,7 @@ pub fn fit_dynamics(
     // Reweight each channel by its residual RMS.
     let rms = |p: &Phys| {
         let (mut ew, mut ei, mut n) = (0.0, 0.0, 0usize);
-        for s in steps {
-            let (w, i) = simulate(p, s);
+        for (s, (w, i)) in steps.iter().zip(simulate(p, steps, &time)) {
             ew += w
                 .iter()
                 .zip(&s.speed_rad_s)
@@ -738,7 +760,8 @@ pub fn fit_mechanical(
             ),
         });
     }
-    let dt = steps[0].sample_period();
+    let time = time_base(steps)?;
+    let dt = typical_period(steps);
     let spread = {
         let v: Vec<f64> = steps
             .iter()
@@ -782,8 +805,7 @@ pub fn fit_mechanical(
         let f = |x: &[f64]| {
             let p = to_phys(x);
             let mut res = Vec::with_capacity(total);
-            for s in &quasi {
-                let (w, _) = simulate(&p, s);
+            for (s, (w, _)) in quasi.iter().zip(simulate(&p, &quasi, &time)) {
                 res.extend(w.iter().zip(&s.speed_rad_s).map(|(a, b)| (a - b) / spread));
             }
             res
@@ -824,8 +846,7 @@ pub fn fit_mechanical(
         .map(|a| Estimate::new(p[2 + a], cov[a][a].max(0.0).sqrt(), dof as f64))
         .collect();
     let (mut ew, mut n) = (0.0, 0usize);
-    for s in &quasi {
-        let (w, _) = simulate(&p, s);
+    for (s, (w, _)) in quasi.iter().zip(simulate(&p, &quasi, &time)) {
         ew += w
             .iter()
             .zip(&s.speed_rad_s)

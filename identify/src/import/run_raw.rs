@@ -5,8 +5,13 @@
 //! transient becomes one [`TimeSeries`] from the last sample at the old duty to the last
 //! sample before the next change, with
 //!
+//! * the samples' own times: a row's `Time (s)` is when its request went out with the
+//!   command, so the intervals are as unequal as the host made them (jitter, late cycles,
+//!   readings whose reply was still on the wire make no row); the fit simulates each
+//!   interval with its own length, and only a stall (an interval over five typical ones)
+//!   cuts a transient;
 //! * armature voltage `U_a = duty × V_bus`, the duty and the bus voltage of each sample
-//!   held over that sample period (how the ESC's modulator applies a duty command);
+//!   held until the next sample (how the ESC's modulator applies a duty command);
 //! * shaft speed from the optical tachometer (`Motor Optical Speed (RPM)`);
 //! * **no** motor current (`current_a` left empty): the board logs the battery current,
 //!   and the power balance `I_motor ≈ I_bat / duty` ignores the ESC's losses. On the
@@ -24,7 +29,7 @@
 
 use std::path::Path;
 
-use crate::dataset::TimeSeries;
+use crate::dataset::{TimeSeries, median_interval};
 use crate::units::rpm_to_rad_s;
 
 /// Distinct speed readings needed within the first 63 % of a rise. A channel held between
@@ -56,6 +61,8 @@ const IDENTIFY: &str = "to identify J, run an identification sweep that steps th
 /// One sample of the columns the transients need.
 #[derive(Debug, Clone, Copy)]
 struct Row {
+    /// Line in the file (1 is the header).
+    line: usize,
     t: f64,
     duty: f64,
     v_bus: f64,
@@ -159,6 +166,7 @@ pub fn read_transients(
             })
         };
         rows.push(Row {
+            line,
             t: cell(c_t, "a time in s")?,
             duty: cell(c_duty, "a duty in %")? / 100.0,
             v_bus: cell(c_v, "a voltage in V")?,
@@ -210,63 +218,57 @@ fn cut(rows: &[Row]) -> Transients {
     Transients::Steps { series, notes }
 }
 
-/// Largest departure of one sample interval from the median, as a fraction of it.
-const SPACING_TOLERANCE: f64 = 0.25;
+/// An interval longer than this many typical (median) ones is a stall: the transient is cut
+/// there. Shorter unequal intervals (jitter, late cycles, readings that never came) are
+/// simulated as they are, the command held: the ESC holds the last duty until the next
+/// command. Four readings in a row missing (20 ms at 250 Hz) is no longer a loaded host but
+/// a stalled one, and the longer the silence the likelier that the ESC or the runtime acted
+/// on its own (a command timeout, a cutoff). Not 3: with one reading in ten missing (a
+/// loaded host), two in a row, jittered, reach 3 intervals several times per transient.
+const STALL: f64 = 5.0;
 
-/// Most readings in a row a gap may miss and still be filled (a longer gap is a stall, and
-/// cuts the transient).
-const MAX_MISSED: usize = 2;
+/// An interval before the duty change longer than this many typical ones may hide a reading
+/// that never came, whose request carried either duty: the transient then starts at the
+/// first sample of the new duty instead of the last of the old.
+const MISSED: f64 = 1.5;
 
-/// The part of `seg` up to its first sample interval that departs from the median interval
-/// by more than [`SPACING_TOLERANCE`] (a host loop that was late once), and that interval as
-/// a fraction of the median if there is one. A gap of two or three whole intervals is a
-/// reading that did not come (the reply was still on the wire, so no row was written): it
-/// is filled by linear interpolation, the command held. The step fit needs equally spaced
-/// samples, and a step response is most informative at its start.
-fn regular_prefix(seg: &[Row]) -> (Vec<Row>, Option<f64>) {
-    let in_order: Vec<f64> = seg.windows(2).map(|w| w[1].t - w[0].t).collect();
-    let mut dts = in_order.clone();
-    dts.sort_by(f64::total_cmp);
-    let Some(&median) = dts.get(dts.len() / 2) else {
-        return (seg.to_vec(), None);
-    };
-    let mut out = Vec::with_capacity(seg.len());
-    out.extend(seg.first().copied());
-    for (k, d) in in_order.iter().enumerate() {
-        let (a, b) = (seg[k], seg[k + 1]);
-        let m = (d / median).round();
-        let whole = (d - m * median).abs() <= SPACING_TOLERANCE * median;
-        if m >= 2.0 && m <= (MAX_MISSED + 1) as f64 && whole && a.duty == b.duty {
-            let m = m as usize;
-            for i in 1..m {
-                let f = i as f64 / m as f64;
-                out.push(Row {
-                    t: a.t + f * (b.t - a.t),
-                    duty: a.duty,
-                    v_bus: a.v_bus + f * (b.v_bus - a.v_bus),
-                    speed: a.speed.zip(b.speed).map(|(x, y)| x + f * (y - x)),
-                });
-            }
-        } else if (d - median).abs() > SPACING_TOLERANCE * median {
-            return (out, Some(d / median));
-        }
-        out.push(b);
+/// The part of `seg` before its first stall (an interval over [`STALL`] typical ones), and
+/// that interval, s, with the typical one, if there is a stall.
+fn until_stall(seg: &[Row]) -> (&[Row], Option<(f64, f64)>) {
+    let t: Vec<f64> = seg.iter().map(|r| r.t).collect();
+    let typical = median_interval(&t);
+    match t.windows(2).position(|w| w[1] - w[0] > STALL * typical) {
+        Some(k) => (&seg[..=k], Some((t[k + 1] - t[k], typical))),
+        None => (seg, None),
     }
-    (out, None)
 }
 
-/// One transient, or why it cannot resolve the dynamics.
+/// One transient (`seg` from the last sample at the old duty), or why it cannot resolve the
+/// dynamics. Each sample's voltage is held until the next sample, whatever the interval.
 fn transient(seg: &[Row]) -> Result<TimeSeries, String> {
     if seg.len() < 2 || seg[1].duty < MIN_DUTY || seg[0].duty < MIN_DUTY {
         return Err("the step releases or starts the ESC (no defined armature voltage)".to_owned());
     }
-    let (seg, irregular) = regular_prefix(seg);
-    let seg = seg.as_slice();
+    if let Some(w) = seg.windows(2).find(|w| w[1].t <= w[0].t) {
+        return Err(format!(
+            "the time does not increase on line {} of raw.csv ({:.6} s after {:.6} s)",
+            w[1].line, w[1].t, w[0].t
+        ));
+    }
+    let (seg, stall) = until_stall(seg);
+    let typical = median_interval(&seg.iter().map(|r| r.t).collect::<Vec<_>>());
+    let seg = if seg.len() > 2 && seg[1].t - seg[0].t > MISSED * typical {
+        &seg[1..]
+    } else {
+        seg
+    };
     if seg.len() < 20 {
-        return Err(match irregular {
-            Some(r) => format!(
-                "only {} equally spaced samples before an interval {r:.1} times the usual one",
-                seg.len()
+        return Err(match stall {
+            Some((gap, typical)) => format!(
+                "only {} samples before a stall of {:.1} ms ({:.1} times the usual interval)",
+                seg.len(),
+                gap * 1e3,
+                gap / typical
             ),
             None => format!("only {} samples", seg.len()),
         });
@@ -278,7 +280,6 @@ fn transient(seg: &[Row]) -> Result<TimeSeries, String> {
     if speed[0] <= 0.0 {
         return Err("the step starts from rest, below the tachometer's range".to_owned());
     }
-    let dt = (seg[seg.len() - 1].t - seg[0].t) / (seg.len() - 1) as f64;
     let tail = &speed[speed.len() * 9 / 10..];
     let w_end = tail.iter().sum::<f64>() / tail.len() as f64;
     let dw = w_end - speed[0];
@@ -295,7 +296,8 @@ fn transient(seg: &[Row]) -> Result<TimeSeries, String> {
             crate::units::rad_s_to_rpm(dw.abs())
         ));
     }
-    // Readings within the first 63 % of the change: a held or slow channel has few.
+    // Readings within the first 63 % of the change: a held or slow channel has few (counted
+    // by the changes of the reading, so missing rows do not count as held ones).
     let k63 = speed
         .iter()
         .position(|w| (w - speed[0]) / dw >= 0.632)
@@ -307,8 +309,8 @@ fn transient(seg: &[Row]) -> Result<TimeSeries, String> {
     if readings < MIN_READINGS_PER_TAU {
         return Err(format!(
             "the speed changes only {readings} times within the first time constant ({:.1} ms at a {:.3} ms sample period): the sample rate is too low, or the speed is held between updates; need ≥ {MIN_READINGS_PER_TAU} readings",
-            k63 as f64 * dt * 1e3,
-            dt * 1e3
+            (seg[k63].t - seg[0].t) * 1e3,
+            typical * 1e3
         ));
     }
     Ok(TimeSeries {
@@ -326,6 +328,7 @@ mod tests {
     fn rows(duty: impl Fn(usize) -> f64, speed: impl Fn(usize) -> f64, n: usize) -> Vec<Row> {
         (0..n)
             .map(|k| Row {
+                line: k + 2,
                 t: k as f64 * 1e-3,
                 duty: duty(k),
                 v_bus: 22.0,
@@ -354,52 +357,76 @@ mod tests {
     }
 
     #[test]
-    fn a_late_sample_cuts_the_transient_there() {
+    fn a_stall_cuts_the_transient_there() {
         let mut r = rows(|k| if k < 500 { 0.3 } else { 0.4 }, spin_up, 1500);
-        // The host loop was 3 ms late once, 300 samples into the step.
+        // The host stopped for 10 ms once, 300 samples into the step.
         for row in &mut r[800..] {
-            row.t += 3e-3;
+            row.t += 10e-3;
         }
         let Transients::Steps { series, .. } = cut(&r) else {
             panic!("refused")
         };
-        assert_eq!(series[0].t_s.len(), 301, "the step up to the late sample");
+        assert_eq!(series[0].t_s.len(), 301, "the step up to the stall");
         // Too early in the step to leave a usable response: refused, saying why.
         for row in &mut r[505..] {
-            row.t += 3e-3;
+            row.t += 10e-3;
         }
         let Transients::Refused(why) = cut(&r) else {
             panic!("accepted")
         };
-        assert!(
-            why.contains("equally spaced samples before an interval"),
-            "{why}"
-        );
+        assert!(why.contains("before a stall of 11.0 ms"), "{why}");
     }
 
     #[test]
-    fn a_missed_reading_is_filled_not_a_cut() {
+    fn late_and_missing_readings_keep_their_own_times() {
         let mut r = rows(|k| if k < 500 { 0.3 } else { 0.4 }, spin_up, 1500);
-        // Readings 600, 601 and 900 never came (their replies were still on the wire).
-        r.remove(900);
-        r.remove(601);
-        r.remove(600);
-        // The series starts a sample before the step, at row 499.
+        // Late cycles (up to 0.4 ms) and readings that never came, three of them in a row
+        // once (a 4 ms interval): nothing is filled in, nothing cut.
+        for (k, row) in r.iter_mut().enumerate() {
+            row.t += 0.4e-3 * ((k * 7) % 5) as f64 / 4.0;
+        }
+        for k in [1100, 900, 602, 601, 600] {
+            r.remove(k);
+        }
         let Transients::Steps { series, .. } = cut(&r) else {
             panic!("refused")
         };
         let s = &series[0];
-        assert_eq!(s.t_s.len(), 1001, "filled back to the full step");
-        // The filled speeds lie on the response.
-        let filled = s.speed_rad_s[600 - 499];
-        assert!(
-            (filled - spin_up(600)).abs() < 0.05,
-            "{filled} vs {}",
-            spin_up(600)
-        );
-        for w in s.t_s.windows(2) {
-            assert!((w[1] - w[0] - 1e-3).abs() < 1e-9);
+        assert_eq!(s.t_s.len(), 1001 - 5, "every reading, none made up");
+        // From row 499, the last at the old duty: its time and the rows' own times after it.
+        let kept: Vec<&Row> = r.iter().filter(|row| row.t >= r[499].t).collect();
+        for (t, row) in s.t_s.iter().zip(&kept) {
+            assert!((t - (row.t - r[499].t)).abs() < 1e-12);
         }
+        assert!(
+            (s.t_s[101] - s.t_s[100] - 4e-3).abs() < 0.5e-3,
+            "the gap is kept"
+        );
+        assert!((s.voltage_v[0] - 6.6).abs() < 1e-9 && (s.voltage_v[1] - 8.8).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_reading_missing_at_the_change_starts_the_series_at_the_new_duty() {
+        let mut r = rows(|k| if k < 500 { 0.3 } else { 0.4 }, spin_up, 1500);
+        // The request after row 498 carried 0.3 or 0.4: which, the rows cannot tell.
+        r.remove(499);
+        let Transients::Steps { series, .. } = cut(&r) else {
+            panic!("refused")
+        };
+        let s = &series[0];
+        assert_eq!(s.t_s.len(), 1000, "from row 500 on");
+        assert!((s.voltage_v[0] - 8.8).abs() < 1e-9);
+        assert!((s.speed_rad_s[0] - spin_up(500)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_time_that_goes_back_is_named_by_its_line() {
+        let mut r = rows(|k| if k < 500 { 0.3 } else { 0.4 }, spin_up, 1500);
+        r[700].t = r[699].t;
+        let Transients::Refused(why) = cut(&r) else {
+            panic!("accepted")
+        };
+        assert!(why.contains("line 702"), "{why}");
     }
 
     #[test]

@@ -355,6 +355,12 @@ impl LinkedStand {
     }
 
     async fn read(&mut self, grace: Duration) -> Result<Sample, StandError> {
+        // The ages count to the cycle, which calls this first thing: to the moment of the
+        // call, not of the return, which waits for the reply (up to `grace`) and, on a
+        // loaded host, for the scheduler. Counted to the return, a row's time
+        // (`cycle − age`) would move back by each read's own wait: jittered, even out of
+        // order.
+        let called = Instant::now();
         self.start_stream().await?;
         let esc_values = self.esc_values(Instant::now() + grace).await?;
         let now = Instant::now();
@@ -390,7 +396,9 @@ impl LinkedStand {
                     temperature_c: channel(self.slow.temperature_c),
                     vibration_m_s2: b(Channel::Vibration, |b| b.vibration_m_s2),
                     esc_fault_code: v.fault.to_u8(),
-                    age_s: now.saturating_duration_since(reading.asked).as_secs_f64(),
+                    age_s: called
+                        .saturating_duration_since(reading.asked)
+                        .as_secs_f64(),
                     fresh,
                 }
             }
@@ -413,7 +421,9 @@ impl LinkedStand {
                     temperature_c: b(Channel::Temperature, |b| b.temperature_c),
                     vibration_m_s2: b(Channel::Vibration, |b| b.vibration_m_s2),
                     esc_fault_code: 0,
-                    age_s: now.saturating_duration_since(self.board_at).as_secs_f64(),
+                    age_s: called
+                        .saturating_duration_since(self.board_at)
+                        .as_secs_f64(),
                     fresh,
                 }
             }
