@@ -119,11 +119,11 @@ pub struct JobEvent {
 #[serde(untagged)]
 pub enum JobResult {
     /// A sweep's report.
-    Sweep(SweepReport),
+    Sweep(Box<SweepReport>),
     /// A speed test's report.
-    SpeedTest(SpeedTestReport),
+    SpeedTest(Box<SpeedTestReport>),
     /// A simulation's report.
-    Simulation(SimulationReport),
+    Simulation(Box<SimulationReport>),
 }
 
 impl JobResult {
@@ -139,9 +139,9 @@ impl JobResult {
     /// The result of a `kind` job as stored in JSON; the error is serde's (with its path).
     pub fn from_json(kind: JobKind, v: serde_json::Value) -> Result<Self, serde_json::Error> {
         Ok(match kind {
-            JobKind::Sweep => Self::Sweep(serde_json::from_value(v)?),
-            JobKind::SpeedTest => Self::SpeedTest(serde_json::from_value(v)?),
-            JobKind::Simulation => Self::Simulation(serde_json::from_value(v)?),
+            JobKind::Sweep => Self::Sweep(Box::new(serde_json::from_value(v)?)),
+            JobKind::SpeedTest => Self::SpeedTest(Box::new(serde_json::from_value(v)?)),
+            JobKind::Simulation => Self::Simulation(Box::new(serde_json::from_value(v)?)),
         })
     }
 }
@@ -158,7 +158,7 @@ impl Report for SweepReport {
     const KIND: JobKind = JobKind::Sweep;
     fn from_result(r: JobResult) -> Option<Self> {
         match r {
-            JobResult::Sweep(x) => Some(x),
+            JobResult::Sweep(x) => Some(*x),
             _ => None,
         }
     }
@@ -168,7 +168,7 @@ impl Report for SpeedTestReport {
     const KIND: JobKind = JobKind::SpeedTest;
     fn from_result(r: JobResult) -> Option<Self> {
         match r {
-            JobResult::SpeedTest(x) => Some(x),
+            JobResult::SpeedTest(x) => Some(*x),
             _ => None,
         }
     }
@@ -178,7 +178,7 @@ impl Report for SimulationReport {
     const KIND: JobKind = JobKind::Simulation;
     fn from_result(r: JobResult) -> Option<Self> {
         match r {
-            JobResult::Simulation(x) => Some(x),
+            JobResult::Simulation(x) => Some(*x),
             _ => None,
         }
     }
@@ -635,7 +635,7 @@ mod tests {
     use super::*;
 
     fn sim_result() -> JobResult {
-        JobResult::Simulation(SimulationReport::empty_for_tests())
+        JobResult::Simulation(Box::new(SimulationReport::empty_for_tests()))
     }
 
     #[test]

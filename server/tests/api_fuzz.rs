@@ -45,7 +45,10 @@ fn schemathesis_finds_nothing_against_a_fresh_server() {
     let data = tempfile::tempdir().unwrap();
     let (mut server, addr) = serve_binary(data.path());
     let session = issued_session(&addr);
+    let scratch = tempfile::tempdir().unwrap();
     let out = Command::new("python3")
+        // Its cache (`.schemathesis/`) goes to a scratch folder, not into the source tree.
+        .current_dir(scratch.path())
         .args(["-m", "schemathesis.cli", "--no-color", "--config-file"])
         .arg(root().join("schemathesis.toml"))
         .arg("run")

@@ -29,7 +29,7 @@ use crate::error::{ApiError, ApiJson, ErrorBody};
 #[into_params(parameter_in = Query)]
 pub struct ExportQuery {
     /// `px4`, `ardupilot`, `gazebo`, `rotorpy` or `pybullet`.
-    #[param(schema_with = format_schema)]
+    #[param(schema_with = format_schema, required = true)]
     pub format: String,
     /// Which propeller of the file (default: the only one).
     #[serde(default)]

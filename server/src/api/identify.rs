@@ -261,7 +261,7 @@ fn load_groups(
             ));
         }
         let report = match crate::jobs::JobResult::from_json(meta.kind, result) {
-            Ok(crate::jobs::JobResult::Sweep(r)) => r,
+            Ok(crate::jobs::JobResult::Sweep(r)) => *r,
             Ok(_) => unreachable_kind(id)?,
             Err(e) => return Err(crate::api::jobs::unreadable(id, &e)),
         };

@@ -214,7 +214,7 @@ pub async fn create_sweep(
             &st,
             &ctl,
             meta,
-            JobResult::Sweep(report),
+            JobResult::Sweep(Box::new(report)),
             vec![("steps.csv".to_owned(), csv)],
             &message,
         );
@@ -409,7 +409,7 @@ pub async fn create_speed_test(
             &st,
             &ctl,
             meta,
-            JobResult::SpeedTest(report),
+            JobResult::SpeedTest(Box::new(report)),
             files,
             &message,
         );

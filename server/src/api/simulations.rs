@@ -85,7 +85,7 @@ pub async fn create(
             &st,
             &ctl,
             meta,
-            JobResult::Simulation(report),
+            JobResult::Simulation(Box::new(report)),
             vec![("series.csv".into(), csv)],
             "done",
         );
