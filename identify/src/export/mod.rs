@@ -43,7 +43,7 @@ use crate::units::{G0, rad_s_to_rpm};
 
 /// A file format to export to. Serialised as its [`Target::name`], the word the command
 /// line and the API take.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Target {
     /// PX4, as QGroundControl loads a parameter file.

@@ -5,7 +5,6 @@
 //! `{id}` is a parameter file's id, or `latest` for the current parameters.
 
 use std::path::{Path as FsPath, PathBuf};
-use std::str::FromStr;
 
 use axum::extract::rejection::QueryRejection;
 use axum::extract::{Path, Query, State};
@@ -28,9 +27,9 @@ use crate::error::{ApiError, ApiJson, ErrorBody};
 #[serde(deny_unknown_fields)]
 #[into_params(parameter_in = Query)]
 pub struct ExportQuery {
-    /// `px4`, `ardupilot`, `gazebo`, `rotorpy` or `pybullet`.
-    #[param(schema_with = format_schema, required = true)]
-    pub format: String,
+    /// The target's file format: `px4`, `ardupilot`, `gazebo`, `rotorpy` or `pybullet`.
+    #[param(inline)]
+    pub format: Target,
     /// Which propeller of the file (default: the only one).
     #[serde(default)]
     #[param(schema_with = prop_schema)]
@@ -69,14 +68,6 @@ impl From<ExportQuery> for ExportsQuery {
             rotors: q.rotors,
         }
     }
-}
-
-fn format_schema() -> utoipa::openapi::Object {
-    utoipa::openapi::ObjectBuilder::new()
-        .schema_type(utoipa::openapi::schema::Type::String)
-        .enum_values(Some(Target::ALL.map(Target::name)))
-        .description(Some("The target's file format"))
-        .build()
 }
 
 fn prop_schema() -> utoipa::openapi::Object {
@@ -138,11 +129,11 @@ fn query<T>(q: Result<Query<T>, QueryRejection>) -> Result<T, ApiError> {
             .strip_prefix("Failed to deserialize query string: ")
             .unwrap_or(&text)
             .to_owned();
-        if text.contains("missing field `format`") {
+        if text.contains("missing field `format`") || text.contains("unknown variant") {
             return ApiError::bad_field(
                 Some("format".into()),
                 format!(
-                    "format: say which file to make ({})",
+                    "format: say which file to make, one of {} ({text})",
                     Target::ALL.map(Target::name).join(", ")
                 ),
             );
@@ -311,8 +302,7 @@ pub async fn download(
     q: Result<Query<ExportQuery>, QueryRejection>,
 ) -> Result<Response, ApiError> {
     let q = query(q)?;
-    let target = Target::from_str(&q.format)
-        .map_err(|e| ApiError::bad_field(Some("format".into()), format!("format: {e}")))?;
+    let target = q.format;
     let p = prepare(&state, &id, &q.into()).await?;
     let root = state.storage.root().display().to_string();
     let e = p.export(target, &root).map_err(export_error)?;
