@@ -284,3 +284,58 @@ fn half_sent_headers_are_closed_by_the_server_within_thirty_seconds() {
     println!("50 connections with half-sent headers: all closed by the server after {last:?}");
     assert!(last < Duration::from_secs(30), "{last:?}");
 }
+
+#[tokio::test]
+async fn unknown_paths_and_methods_answer_the_error_body() {
+    let dir = tempfile::tempdir().unwrap();
+    let app = thrustlab::app(state(dir.path()));
+    let (s, v) = call(&app, "GET", "/api/nope", None, None).await;
+    assert_eq!(s, StatusCode::NOT_FOUND, "{v}");
+    assert_eq!(v["error"]["code"], "not_found", "{v}");
+    let resp = app
+        .clone()
+        .oneshot(request("PUT", "/api/rig", None, None))
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::METHOD_NOT_ALLOWED);
+    let allow = resp
+        .headers()
+        .get("allow")
+        .unwrap()
+        .to_str()
+        .unwrap()
+        .to_owned();
+    assert!(allow.contains("GET"), "{allow}");
+    let bytes = resp.into_body().collect().await.unwrap().to_bytes();
+    let v: Value = serde_json::from_slice(&bytes).unwrap();
+    assert_eq!(v["error"]["code"], "method_not_allowed", "{v}");
+    assert!(
+        v["error"]["message"].as_str().unwrap().contains("Allow"),
+        "{v}"
+    );
+}
+
+#[test]
+fn a_body_that_never_finishes_gets_408_and_is_closed() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut child, addr) = serve_binary(dir.path());
+    let t0 = Instant::now();
+    let mut s = TcpStream::connect(&addr).unwrap();
+    s.write_all(
+        format!(
+            "POST /api/simulations HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: 100\r\n\r\n{{\"scenario\""
+        )
+        .as_bytes(),
+    )
+    .unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
+    let mut answer = String::new();
+    let _ = s.read_to_string(&mut answer);
+    let took = t0.elapsed();
+    child.kill().unwrap();
+    child.wait().unwrap();
+    println!("a body stalled after 11 of 100 bytes: answered and closed after {took:?}");
+    assert!(answer.starts_with("HTTP/1.1 408"), "{answer}");
+    assert!(answer.contains("request_timeout"), "{answer}");
+    assert!(took < Duration::from_secs(30), "{took:?}");
+}

@@ -99,29 +99,20 @@ async fn api_not_found(uri: axum::http::Uri) -> ApiError {
 }
 
 /// axum answers a known path with an unknown method with an empty 405: give it the error
-/// body, keeping its `Allow` header.
+/// body. (The `Allow` header is added by axum's method router after this layer has run,
+/// so the message points to it rather than repeating it.)
 async fn json_method_not_allowed(resp: Response) -> Response {
     if resp.status() != StatusCode::METHOD_NOT_ALLOWED
         || resp.headers().contains_key(header::CONTENT_TYPE)
     {
         return resp;
     }
-    let allow = resp
-        .headers()
-        .get(header::ALLOW)
-        .and_then(|v| v.to_str().ok())
-        .unwrap_or("")
-        .to_owned();
-    let mut out = ApiError::new(
+    ApiError::new(
         StatusCode::METHOD_NOT_ALLOWED,
         "method_not_allowed",
-        format!("this path takes {allow}"),
+        "this path does not take this method: the Allow header lists those it takes (see /api/openapi.json)",
     )
-    .into_response();
-    if let Some(v) = resp.headers().get(header::ALLOW) {
-        out.headers_mut().insert(header::ALLOW, v.clone());
-    }
-    out
+    .into_response()
 }
 
 /// `GET /api/health`.
