@@ -68,6 +68,13 @@ async fn the_virtual_rig_mounts_either_preset_and_both_are_identified_side_by_si
         (StatusCode::CONFLICT, Some("motor_running"))
     );
     set_duty(&app, ALICE, 0.0).await;
+    // The runtime applies the zero at its next cycle; until then the motor still turns
+    // (and a mount is refused, rightly).
+    let t0 = std::time::Instant::now();
+    while st.rig.status().duty != 0.0 {
+        assert!(t0.elapsed() < Duration::from_secs(2), "duty 0 not applied");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
 
     // Mounted: a new bench (12 S instead of 6 S), still armed by the same session.
     let (s, v) = mount(&app, ALICE, "21x10").await;
